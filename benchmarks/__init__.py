@@ -1,0 +1,1 @@
+"""Benchmarks: ``python -m benchmarks {localizers,real,planners,speed,thesis,all,demo}``."""
