@@ -44,10 +44,10 @@ class Registry(Generic[T]):
             raise ValueError(f"{self.kind} name must be an identifier, got {name!r}")
 
         def add(c: type[T]) -> type[T]:
-            existing = self._classes.get(name)
-            if (existing is not None and existing is not c) or (
-                name in self._targets and existing is None
-                and self._targets[name] != f"{c.__module__}:{c.__qualname__}"
+            known = self._classes.get(name)
+            builtin = self._targets.get(name)
+            if (known is not None and known is not c) or (
+                known is None and builtin is not None and builtin != f"{c.__module__}:{c.__qualname__}"
             ):
                 raise ValueError(f"a {self.kind} named {name!r} is already registered")
             self._classes[name] = c
