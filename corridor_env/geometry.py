@@ -213,6 +213,22 @@ class Scan:
                 )
             object.__setattr__(self, "intensities", inten)
 
+    def __eq__(self, other: object) -> bool:
+        """Field-wise equality; NaN readings at the same beams compare equal."""
+        if not isinstance(other, Scan):
+            return NotImplemented
+        return all(
+            getattr(self, n) == getattr(other, n)
+            for n in ("angle_min", "angle_increment", "range_min", "range_max", "stamp",
+                      "time_increment", "scan_time")
+        ) and np.array_equal(self.ranges, other.ranges, equal_nan=True) and (
+            (self.intensities is None and other.intensities is None)
+            or (self.intensities is not None and other.intensities is not None
+                and np.array_equal(self.intensities, other.intensities, equal_nan=True))
+        )
+
+    __hash__ = None  # type: ignore[assignment]  # mutable-looking arrays: not hashable
+
     # -- geometry ----------------------------------------------------------------------
     @property
     def n_beams(self) -> int:

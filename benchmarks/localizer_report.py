@@ -1,0 +1,191 @@
+"""The report of a localizer suite: tables per scenario and overall, update times beside
+the targets of design section 8, paired comparisons, ``summary.json`` and PNG plots."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks import plots
+from benchmarks.metrics import distance_travelled, timing_stats
+from benchmarks.records import jsonable, write_json_atomic
+from benchmarks.report import Column, format_table, paired_comparisons, summarize
+from benchmarks.trajectories import Trajectory
+from corridor_env import scenarios
+
+__all__ = ["METRICS", "UPDATE_TARGETS_S", "P99_TARGET_S", "write_report"]
+
+METRICS = ("drift_percent", "ate_rmse_m", "ate_max_m", "rpe_m_per_m", "ok_false_share",
+           "update_median_s", "update_p99_s")
+
+UPDATE_TARGETS_S = {"split_merge": 0.5e-3, "wall_distance": 0.5e-3, "ransac_ga": 2e-3,
+                    "icp": 0.3e-3}
+"""Median update time targets on a 181-beam scan (design section 8) [s]."""
+P99_TARGET_S = 13.3e-3
+"""Every localizer's p99 update time target: the LMS 200's 75 Hz [s]."""
+
+COMPARED = ("ate_rmse_m", "drift_percent")
+
+
+def _mean_std(key: str, scale: float = 1.0, digits: int = 3):
+    def cell(row: Mapping[str, Any]) -> str | None:
+        if row.get(key) is None:
+            return None
+        std = row.get(f"{key}_std") or 0.0
+        return f"{row[key] * scale:.{digits}f} ± {std * scale:.{digits}f}"
+    return cell
+
+
+def _number(scale: float = 1.0, digits: int = 3):
+    return lambda v: f"{v * scale:.{digits}f}"
+
+
+def _run_rows(summary_rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    for row in summary_rows:
+        for key, fn in (("drift", _mean_std("drift_percent", 1.0, 2)),
+                        ("ate", _mean_std("ate_rmse_m"))):
+            row[key] = fn(row)
+    return summary_rows
+
+
+RUN_COLUMNS = [
+    Column("mode", "mode"),
+    Column("localizer", "localizer"),
+    Column("n", "n"),
+    Column("drift [%]", "drift"),
+    Column("ATE RMSE [m]", "ate"),
+    Column("ATE max [m]", "ate_max_m", _number()),
+    Column("RPE [m/m]", "rpe_m_per_m", _number(1.0, 4)),
+    Column("ok=False [%]", "ok_false_share", _number(100.0, 1)),
+    Column("median [ms]", "update_median_s", _number(1e3, 3)),
+    Column("p99 [ms]", "update_p99_s", _number(1e3, 3)),
+]
+
+TIMING_COLUMNS = [
+    Column("localizer", "localizer"),
+    Column("updates", "updates"),
+    Column("median [ms]", "update_median_s", _number(1e3, 3)),
+    Column("target [ms]", "target_s", _number(1e3, 1)),
+    Column("p99 [ms]", "update_p99_s", _number(1e3, 3)),
+    Column("p99 target [ms]", "p99_target_s", _number(1e3, 1)),
+    Column("meets", "meets"),
+]
+
+COMPARISON_COLUMNS = [
+    Column("mode", "mode"),
+    Column("metric", "metric"),
+    Column("a", "a"),
+    Column("b", "b"),
+    Column("pairs", "n"),
+    Column("median a-b", "median_diff", _number(1.0, 4)),
+    Column("a better", "a_better"),
+    Column("b better", "b_better"),
+    Column("Wilcoxon p", "p_value", _number(1.0, 3)),
+]
+
+
+def _ordered(rows: list[dict[str, Any]], order: Sequence[str]) -> list[dict[str, Any]]:
+    rank = {name: i for i, name in enumerate(order)}
+    return sorted(rows, key=lambda r: (r.get("mode", ""), rank.get(r.get("localizer"), len(rank))))
+
+
+def timing_rows(runs: Sequence[Mapping[str, Any]], order: Sequence[str]) -> list[dict[str, Any]]:
+    """Update times pooled over every run of each localizer, beside the targets."""
+    rows = []
+    for name in order:
+        times = [np.asarray(r["timing"]["update_s"]) for r in runs
+                 if r["config"]["localizer"] == name]
+        if not times:
+            continue
+        stats = timing_stats(np.concatenate(times))
+        target = UPDATE_TARGETS_S.get(name)
+        meets = stats["update_p99_s"] <= P99_TARGET_S and (
+            target is None or stats["update_median_s"] <= target)
+        rows.append({"localizer": name, "updates": int(sum(t.size for t in times)), **stats,
+                     "target_s": target, "p99_target_s": P99_TARGET_S,
+                     "meets": "yes" if meets else "NO"})
+    return rows
+
+
+def comparison_rows(runs: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Paired comparisons per mode and compared metric, on the same scenario and seed."""
+    rows = []
+    for mode in dict.fromkeys(r["config"]["mode"] for r in runs):
+        of_mode = [r for r in runs if r["config"]["mode"] == mode]
+        for metric in COMPARED:
+            rows += [{"mode": mode, **row} for row in paired_comparisons(of_mode, metric)]
+    return rows
+
+
+def _plots(runs: Sequence[Mapping[str, Any]], out: Path) -> list[Path]:
+    made: list[Path] = []
+    first = {}
+    for r in runs:
+        c = r["config"]
+        first.setdefault((c["mode"], c["scenario"]), c["seed"])
+    for (mode, scenario), seed in first.items():
+        chosen = [r for r in runs if r["config"]["mode"] == mode
+                  and r["config"]["scenario"] == scenario and r["config"]["seed"] == seed]
+        if mode == "replay":
+            traj = Trajectory.load(out / chosen[0]["config"]["trajectory"])
+            walls, truth = traj.walls, traj.truth
+            truths = {r["config"]["localizer"]: truth for r in chosen}
+        else:
+            walls, truth = scenarios.load(scenario).segments(), None
+            truths = {r["config"]["localizer"]: np.asarray(r["result"]["truth"]) for r in chosen}
+        estimates = {r["config"]["localizer"]: np.asarray(r["result"]["estimate"]) for r in chosen}
+        stem = f"{Path(scenario).stem}-{mode}-seed{seed}"
+        title = f"{scenario}, {mode.replace('_', ' ')}, seed {seed}"
+        shown_truth = truth if truth is not None else next(iter(truths.values()))
+        made.append(plots.plot_trajectories(out / "plots" / f"{stem}-trajectories.png", walls,
+                                            shown_truth, estimates, title=title))
+        dist = {n: distance_travelled(t) for n, t in truths.items()}
+        err = {n: np.hypot(*(estimates[n][:, :2] - truths[n][:, :2]).T) for n in estimates}
+        made.append(plots.plot_error_vs_distance(out / "plots" / f"{stem}-error.png", dist, err,
+                                                 title=title))
+    times = {}
+    for r in runs:
+        times.setdefault(r["config"]["localizer"], []).append(np.asarray(r["timing"]["update_s"]))
+    made.append(plots.plot_update_times(out / "plots" / "update-times.png",
+                                        {n: np.concatenate(t) for n, t in times.items()},
+                                        title="time per update, all runs"))
+    return made
+
+
+def write_report(runs: Sequence[Mapping[str, Any]], out: str | Path,
+                 order: Sequence[str]) -> str:
+    """Write ``summary.json`` and the plots under ``out``; return the tables as text."""
+    out = Path(out)
+    runs = list(runs)
+    parts = []
+    per_scenario = {}
+    for scenario in dict.fromkeys(r["config"]["scenario"] for r in runs):
+        rows = summarize([r for r in runs if r["config"]["scenario"] == scenario],
+                         ["mode", "localizer"], METRICS)
+        per_scenario[scenario] = _ordered(_run_rows(rows), order)
+        parts.append(format_table(per_scenario[scenario], RUN_COLUMNS,
+                                  title=f"scenario {scenario} (mean ± std over seeds)"))
+    overall = _ordered(_run_rows(summarize(runs, ["mode", "localizer"], METRICS)), order)
+    parts.append(format_table(overall, RUN_COLUMNS, title="all scenarios"))
+    timing = timing_rows(runs, order)
+    parts.append(format_table(timing, TIMING_COLUMNS,
+                              title="update time, all updates pooled, beside design section 8"))
+    comparisons = comparison_rows(runs)
+    parts.append(format_table(comparisons, COMPARISON_COLUMNS,
+                              title="paired comparisons on the same scenario and seed"))
+    made = _plots(runs, out)
+    summary = {
+        "per_scenario": per_scenario,
+        "overall": overall,
+        "timing": timing,
+        "comparisons": comparisons,
+        "records": [r["key"] for r in runs],
+        "plots": [str(p.relative_to(out)) for p in made],
+    }
+    path = write_json_atomic(out / "summary.json", jsonable(summary))
+    parts.append(f"records: {out / 'records'} ({len(runs)} runs); summary: {path}; "
+                 f"plots: {out / 'plots'} ({len(made)} PNG)")
+    return "\n\n".join(parts)

@@ -1,0 +1,254 @@
+"""Compare the localizers on simulated suites: scenarios x seeds x localizers.
+
+Two modes. **replay**: each (scenario, seed) is driven once by a planner that knows the
+true pose and recorded (scans, wheel odometry, true poses) under
+``OUT/trajectories/``; every localizer then replays the same scans, so their figures
+differ only by the method. **closed_loop**: each localizer's estimate drives the robot
+(localize -> plan -> control -> step, `corridor_env.loop`), so errors feed back into
+the path. ``--replay`` runs the replay mode only.
+
+Scored per run (design section 7): drift in % of the distance travelled, ATE RMSE and
+max, RPE per metre, share of ``ok=False`` updates, update time median and p99; tables
+per scenario and overall, paired comparisons between localizers on the same seeds
+(Wilcoxon signed-rank), one JSON record per run under ``OUT/records``, ``summary.json``
+and PNG plots under ``OUT/plots``. Poses are the laser's (the frame the scans are taken
+in). A rerun resumes where an interrupted one stopped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections import Counter
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import localizers
+from benchmarks.metrics import timing_stats, trajectory_metrics
+from benchmarks.options import CommonOptions, add_common_arguments, common_options
+from benchmarks.sweep import run_check, run_sweep
+from benchmarks.trajectories import Trajectory, recording_task, scenario_hash
+from corridor_env import scenarios
+from corridor_env.geometry import Pose2D
+from corridor_env.lms200_model import LMS200Config
+
+__all__ = [
+    "MODES",
+    "SuiteConfig",
+    "add_arguments",
+    "closed_loop_config",
+    "default_localizers",
+    "closed_loop_task",
+    "replay_task",
+    "run",
+    "run_suite",
+]
+
+MODES = ("replay", "closed_loop")
+QUICK_SCENARIOS = ("straight", "l_turn")
+THESIS_FIRST = ("split_merge", "ransac_ga", "wall_distance", "odometry", "icp")
+"""Table order: the thesis's three methods, then the baselines, then any plug-ins."""
+
+
+def default_localizers() -> tuple[str, ...]:
+    """Every available localizer, the thesis's methods first."""
+    names = localizers.available()
+    return tuple([n for n in THESIS_FIRST if n in names] + [n for n in names if n not in THESIS_FIRST])
+REASONS_KEPT = 5
+
+
+@dataclass(frozen=True)
+class SuiteConfig:
+    """What a localizer suite runs.
+
+    ``scenarios``: built-in names or TOML paths; ``seeds``: seeds 0 ... seeds-1 per
+    scenario; ``localizers``: registry names; ``modes``: subset of `MODES`;
+    ``max_steps``: control steps per episode (0.1 s each); ``planner``: the closed
+    loop's planner.
+    """
+
+    scenarios: tuple[str, ...]
+    seeds: int = 10
+    localizers: tuple[str, ...] = ()
+    modes: tuple[str, ...] = MODES
+    max_steps: int = 1000
+    planner: str = "wavefront"
+
+    def __post_init__(self) -> None:
+        if not self.scenarios:
+            raise ValueError("SuiteConfig.scenarios is empty")
+        for s in self.scenarios:
+            scenarios.load(s)  # unknown names and broken files fail here, named
+        if self.seeds < 1:
+            raise ValueError(f"SuiteConfig.seeds must be >= 1, got {self.seeds}")
+        if not self.localizers:
+            raise ValueError("SuiteConfig.localizers is empty")
+        unknown = sorted(set(self.localizers) - set(localizers.available()))
+        if unknown:
+            raise ValueError(f"unknown localizer(s) {unknown}; available: {localizers.available()}")
+        if not self.modes or set(self.modes) - set(MODES):
+            raise ValueError(f"SuiteConfig.modes must be a non-empty subset of {MODES}, "
+                             f"got {self.modes}")
+        if self.max_steps < 2:
+            raise ValueError(f"SuiteConfig.max_steps must be >= 2, got {self.max_steps}")
+
+
+def localizer_params(name: str, seed: int, mount: bool = False) -> dict[str, Any]:
+    """Overrides of ``name``'s defaults: its ``seed`` field (if any) set to ``seed``; with
+    ``mount``, its ``laser_mount`` field (if any) set to the env's default laser mount
+    (the closed loop runs the localizer on the robot's frame)."""
+    params_cls = localizers.registry.get(name).Params
+    names = {f.name for f in fields(params_cls)} if params_cls is not type(None) else set()
+    out: dict[str, Any] = {}
+    if "seed" in names:
+        out["seed"] = int(seed)
+    if mount and "laser_mount" in names:
+        out["laser_mount"] = list(LMS200Config().mount)
+    return out
+
+
+def recording_configs(suite: SuiteConfig) -> list[dict[str, Any]]:
+    """One recording per (scenario, seed)."""
+    return [
+        {"scenario": s, "scenario_hash": scenario_hash(s), "seed": seed,
+         "max_steps": suite.max_steps}
+        for s in suite.scenarios for seed in range(suite.seeds)
+    ]
+
+
+def replay_configs(suite: SuiteConfig, recordings: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One replay per recording and localizer, naming the recording's file and hash."""
+    return [
+        {"mode": "replay", "scenario": r["config"]["scenario"],
+         "scenario_hash": r["config"]["scenario_hash"], "seed": r["config"]["seed"],
+         "localizer": name, "params": localizer_params(name, r["config"]["seed"]),
+         "trajectory": r["files"][0], "trajectory_sha256": r["result"]["sha256"]}
+        for r in recordings for name in suite.localizers
+    ]
+
+
+def closed_loop_config(scenario: str, seed: int, localizer: str, planner: str,
+                       max_steps: int) -> dict[str, Any]:
+    """The config of one closed-loop episode (the planner gets the scenario's map)."""
+    return {"mode": "closed_loop", "scenario": scenario, "scenario_hash": scenario_hash(scenario),
+            "seed": seed, "localizer": localizer,
+            "params": localizer_params(localizer, seed, mount=True), "planner": planner,
+            "use_map": True, "max_steps": max_steps}
+
+
+def closed_loop_configs(suite: SuiteConfig) -> list[dict[str, Any]]:
+    """One closed-loop episode per scenario, seed and localizer."""
+    return [closed_loop_config(s, seed, name, suite.planner, suite.max_steps)
+            for s in suite.scenarios for seed in range(suite.seeds) for name in suite.localizers]
+
+
+def _scored(estimate: np.ndarray, truth: np.ndarray, ok: np.ndarray, update_s: np.ndarray,
+            reasons: list[str]) -> dict[str, Any]:
+    """A run's output: metrics, the estimated path, ok flags, top reasons, and timing."""
+    top = Counter(r for r in reasons if r).most_common(REASONS_KEPT)
+    return {
+        **trajectory_metrics(estimate, truth, ok),
+        "estimate": estimate,
+        "ok": ok,
+        "reasons": dict(top),
+        "timing": {**timing_stats(update_s), "update_s": update_s},
+    }
+
+
+def replay_task(config: dict[str, Any], root: str) -> dict[str, Any]:
+    """Replay the recorded trajectory of ``config`` through its localizer and score it.
+
+    The localizer runs in the laser's frame (reset at the laser's true pose, odometry
+    increments moved to the laser, ``m^-1 odom m``), which is exact for any localizer
+    whether or not it knows the mount ``m``; its estimates are moved back to the robot
+    (``estimate m^-1``) and scored against the true robot poses, as in the closed loop.
+    """
+    traj = Trajectory.load(Path(root) / config["trajectory"], config["trajectory_sha256"])
+    loc = localizers.make(config["localizer"], **config["params"])
+    mount = traj.laser_mount
+    unmount = mount.inverse()
+    loc.reset(traj.scan(0), Pose2D.from_array(traj.truth[0]).compose(mount))
+    n = len(traj)
+    estimate = np.empty((n, 3))
+    estimate[0] = traj.truth[0]
+    ok = np.empty(n - 1, dtype=bool)
+    update_s = np.empty(n - 1)
+    reasons = []
+    for k in range(1, n):
+        est = loc.update(traj.scan(k), odom=unmount.compose(traj.odom_increment(k)).compose(mount))
+        estimate[k] = est.pose.compose(unmount).as_array()
+        ok[k - 1] = est.ok
+        update_s[k - 1] = est.elapsed_s
+        reasons.append(est.reason)
+    return _scored(estimate, traj.truth, ok, update_s, reasons)
+
+
+def closed_loop_task(config: dict[str, Any], root: str) -> dict[str, Any]:
+    """One closed-loop episode with ``config``'s localizer driving; scored like a replay."""
+    from corridor_env.loop import run_episode  # imported lazily: it needs the planners
+
+    if scenario_hash(config["scenario"]) != config["scenario_hash"]:
+        raise ValueError(f"scenario {config['scenario']!r} changed since this config was made")
+    res = run_episode(scenario=config["scenario"], localizer=config["localizer"],
+                      planner=config["planner"], use_map=config["use_map"], seed=config["seed"],
+                      localizer_params=config["params"], max_steps=config["max_steps"])
+    tr = res.trace
+    out = _scored(tr.estimate, tr.true_pose, tr.localizer_ok[1:], tr.stage_time[1:, 0], [])
+    out.update(truth=tr.true_pose, outcome=res.outcome, success=bool(res.success),
+               collisions=int(res.collisions), steps=int(res.steps))
+    return out
+
+
+def run_suite(suite: SuiteConfig, opts: CommonOptions) -> list[dict[str, Any]]:
+    """Record what is missing, then run every replay and closed-loop episode; return the
+    run records (replays first)."""
+    runs: list[dict[str, Any]] = []
+    if "replay" in suite.modes:
+        recordings = run_sweep(recording_task, recording_configs(suite), opts, desc="recording")
+        runs += run_sweep(replay_task, replay_configs(suite, recordings), opts, desc="replay")
+    if "closed_loop" in suite.modes:
+        runs += run_sweep(closed_loop_task, closed_loop_configs(suite), opts, desc="closed loop")
+    return runs
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_common_arguments(parser, "localizers")
+    parser.add_argument("--scenarios", nargs="+", default=None, metavar="NAME",
+                        help="built-in names or TOML paths (default: every built-in; "
+                             f"--quick: {', '.join(QUICK_SCENARIOS)})")
+    parser.add_argument("--seeds", type=int, default=None, metavar="N",
+                        help="seeds per scenario (default 10; --quick: 2)")
+    parser.add_argument("--localizers", nargs="+", default=None, metavar="NAME",
+                        help="localizers to compare (default: every available one)")
+    parser.add_argument("--replay", action="store_true",
+                        help="only replay the recorded trajectories (no closed loop)")
+    parser.add_argument("--max-steps", type=int, default=None, metavar="N",
+                        help="control steps (0.1 s) per episode (default 1000; --quick: 300)")
+
+
+def suite_from_args(args: argparse.Namespace, quick: bool) -> SuiteConfig:
+    """The `SuiteConfig` the command line asks for (``--quick`` changes the defaults)."""
+    available = scenarios.available()
+    default_scenarios = [s for s in QUICK_SCENARIOS if s in available] if quick else available
+    return SuiteConfig(
+        scenarios=tuple(args.scenarios or default_scenarios or available[:1]),
+        seeds=args.seeds if args.seeds is not None else (2 if quick else 10),
+        localizers=tuple(args.localizers or default_localizers()),
+        modes=("replay",) if args.replay else MODES,
+        max_steps=args.max_steps if args.max_steps is not None else (300 if quick else 1000),
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from benchmarks.localizer_report import write_report
+
+    opts = common_options(args)
+    if opts.check:
+        return run_check(opts)
+    suite = suite_from_args(args, opts.quick)
+    runs = run_suite(suite, opts)
+    print(write_report(runs, opts.out, suite.localizers))
+    return 0 if all(math.isfinite(r["result"]["ate_rmse_m"]) for r in runs) else 1

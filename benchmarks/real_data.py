@@ -1,0 +1,247 @@
+"""Replay a recorded CARMEN log through every localizer and score it on ground-truth
+relations (Kuemmerle et al. 2009, "On Measuring the Accuracy of SLAM Algorithms").
+
+Each localizer sees the log's scans in time order with the odometry increments between
+them (from the odometry stored in each laser message) and its estimates are chained into
+a pose at every scan. The table gives the translational [m] and rotational [deg] relation
+errors over all relations and over those at most 10 s apart (local accuracy, free of the
+drift that long loop-closing relations measure), beside raw odometry and the paper's rows.
+
+Data: the Intel Research Lab log (recorded by Dirk Haehnel) and its relations, from the
+Freiburg SLAM-evaluation collection (CC BY); cite Kuemmerle et al. 2009 when using them.
+
+A localizer is named as in ``localizers.available()``, optionally with parameters:
+``icp:submap_scans=20,keyframe_distance_m=0.1``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import localizers
+from benchmarks.options import add_common_arguments, common_options
+from benchmarks.records import sha256_file, write_json_atomic
+from benchmarks.relations import SHORT_GAP_S, score_relations
+from benchmarks.report import Column, format_table
+from benchmarks.sweep import run_check, run_sweep
+from corridor_env.geometry import Pose2D, relative_arrays
+from hardware.logs import CarmenLog, LaserMessages, read_carmen, read_relations, scan_of
+
+__all__ = ["add_arguments", "run", "replay_task", "replay_localizer", "parse_spec",
+           "DEFAULT_DATA", "PAPER_ROWS", "STRONG_ICP"]
+
+DEFAULT_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real" / "intel"
+"""The Intel log folder, ``../shared/data/real/intel`` from the repository root."""
+
+STRONG_ICP = "icp:submap_scans=20,keyframe_distance_m=0.1,keyframe_angle_rad=0.05"
+"""Scan-to-submap ICP: the strongest configuration of the ICP baseline on Intel."""
+
+QUICK_SCANS = 1500
+"""Scans replayed with ``--quick`` (the first ~5 minutes of the Intel log)."""
+
+PAPER_ROWS = (
+    ("paper: scan matching", 0.220, 0.296),
+    ("paper: RBPF (50 particles)", 0.070, None),
+    ("paper: graph mapping", 0.031, None),
+)
+"""Kuemmerle et al. 2009, Intel, absolute translational error [m] (mean, std) as
+reproduced in design section 7."""
+
+
+def parse_spec(spec: str) -> tuple[str, dict[str, Any]]:
+    """``"name"`` or ``"name:key=value,key=value"`` -> (name, params); values are Python
+    literals (numbers, booleans, strings)."""
+    name, _, rest = spec.partition(":")
+    params: dict[str, Any] = {}
+    for item in filter(None, rest.split(",")):
+        key, eq, text = item.partition("=")
+        if not eq or not key.strip():
+            raise ValueError(f"localizer spec {spec!r}: expected key=value, got {item!r}")
+        try:
+            params[key.strip()] = ast.literal_eval(text.strip())
+        except (ValueError, SyntaxError):
+            params[key.strip()] = text.strip()
+    if not name:
+        raise ValueError(f"localizer spec {spec!r} has no name")
+    return name, params
+
+
+def replay_localizer(localizer: localizers.Localizer, laser: LaserMessages,
+                     odom: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Feed every scan of ``laser`` with the increments of ``odom`` (N, 3) to
+    ``localizer``; return the poses (N, 3) (starting at the first odometry pose), the
+    ok flags (N-1,) and the update times (N-1,) [s]."""
+    n = len(laser)
+    poses = np.empty((n, 3))
+    poses[0] = odom[0]
+    ok = np.ones(max(n - 1, 0), dtype=bool)
+    elapsed = np.zeros(max(n - 1, 0))
+    increments = relative_arrays(odom[1:], odom[:-1])
+    localizer.reset(scan_of(laser, 0), Pose2D.from_array(odom[0]))
+    for i in range(1, n):
+        est = localizer.update(scan_of(laser, i), Pose2D.from_array(increments[i - 1]))
+        poses[i] = est.pose.as_array()
+        ok[i - 1] = est.ok
+        elapsed[i - 1] = est.elapsed_s
+    return poses, ok, elapsed
+
+
+def _load(config: dict[str, Any]) -> tuple[CarmenLog, Any]:
+    log = read_carmen(config["log"])
+    relations = read_relations(config["relations"])
+    scans = config.get("scans")
+    if scans is not None:
+        stop = log.laser.stamp[min(int(scans), len(log.laser)) - 1]
+        log = log.between(-math.inf, stop)
+        relations = relations.between(-math.inf, stop)
+    return log, relations
+
+
+def replay_task(config: dict[str, Any], root: str) -> dict[str, Any]:
+    """Config: ``log``, ``relations`` (paths; their sha256 in ``log_sha256`` and
+    ``relations_sha256`` key the record), ``localizer`` (a spec, see `parse_spec`;
+    ``"raw odometry"`` scores the log's odometry itself), ``scans`` (first N scans, or
+    None for all)."""
+    log, relations = _load(config)
+    odom = log.laser.odom_pose
+    start = time.perf_counter()
+    if config["localizer"] == "raw odometry":
+        poses, ok, elapsed = odom, np.ones(len(log.laser) - 1, dtype=bool), np.zeros(0)
+    else:
+        name, params = parse_spec(config["localizer"])
+        poses, ok, elapsed = replay_localizer(localizers.make(name, **params), log.laser, odom)
+    total = time.perf_counter() - start
+    score = score_relations(log.laser.stamp, poses, relations)
+    step = max(1, len(poses) // 2000)
+    timing = {"total_s": total}
+    if elapsed.size:
+        timing |= {"update_median_s": float(np.median(elapsed)),
+                   "update_p99_s": float(np.percentile(elapsed, 99))}
+    return {
+        "score": score.as_dict(),
+        "scans": len(log.laser),
+        "relations": len(relations),
+        "ok_false_share": float(1.0 - ok.mean()) if ok.size else 0.0,
+        "trajectory": poses[::step].tolist(),
+        "timing": timing,
+    }
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_common_arguments(parser, "real")
+    parser.add_argument("--log", type=Path, default=DEFAULT_DATA / "intel.clf",
+                        help="CARMEN log to replay (default: %(default)s)")
+    parser.add_argument("--relations", type=Path, default=DEFAULT_DATA / "intel.relations",
+                        help="ground-truth relations file (default: %(default)s)")
+    parser.add_argument("--localizers", nargs="+", default=None, metavar="SPEC",
+                        help="localizers to replay, 'name' or 'name:key=value,...' (default: "
+                             f"every registered one plus {STRONG_ICP!r})")
+    parser.add_argument("--scans", type=int, default=None, metavar="N",
+                        help=f"replay only the first N scans (--quick: {QUICK_SCANS})")
+
+
+def _fmt_pm(mean: float, std: float, scale: float = 1.0, digits: int = 3) -> str:
+    if mean is None or not math.isfinite(mean):
+        return "-"
+    return f"{mean * scale:.{digits}f} +/- {std * scale:.{digits}f}"
+
+
+def _row(label: str, record: dict[str, Any] | None) -> dict[str, Any]:
+    if record is None:
+        return {"localizer": label}
+    r, t = record["result"], record.get("timing") or {}
+    s = r["score"]
+    median = t.get("update_median_s")
+    p99 = t.get("update_p99_s")
+    return {
+        "localizer": label,
+        "trans": _fmt_pm(s["trans_m"]["mean"], s["trans_m"]["std"]),
+        "max": f"{s['trans_m']['max']:.2f}",
+        "rot": _fmt_pm(s["rot_deg"]["mean"], s["rot_deg"]["std"], digits=2),
+        "short": _fmt_pm(s["trans_m_short"]["mean"], s["trans_m_short"]["std"], 100.0, 2),
+        "rot_short": _fmt_pm(s["rot_deg_short"]["mean"], s["rot_deg_short"]["std"], digits=2),
+        "ok_false": f"{100.0 * r['ok_false_share']:.1f}%",
+        "median_ms": None if median is None else f"{median * 1e3:.3f}",
+        "p99_ms": None if p99 is None else f"{p99 * 1e3:.2f}",
+    }
+
+
+COLUMNS = (
+    Column("localizer", "localizer"),
+    Column("trans all [m]", "trans"),
+    Column("max [m]", "max"),
+    Column("rot all [deg]", "rot"),
+    Column(f"trans <={SHORT_GAP_S:.0f}s [cm]", "short"),
+    Column(f"rot <={SHORT_GAP_S:.0f}s [deg]", "rot_short"),
+    Column("ok=False", "ok_false"),
+    Column("update med [ms]", "median_ms"),
+    Column("p99 [ms]", "p99_ms"),
+)
+
+
+def _plot(path: Path, records: list[dict[str, Any]]) -> None:
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(8, 8), layout="constrained")
+    ax = fig.add_subplot()
+    for rec in records:
+        xy = np.asarray(rec["result"]["trajectory"])
+        ax.plot(xy[:, 0], xy[:, 1], linewidth=0.8, label=rec["config"]["localizer"])
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title("estimated trajectories (odometry frame)")
+    ax.legend(loc="best", fontsize="x-small")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+
+
+def run(args: argparse.Namespace) -> int:
+    opts = common_options(args)
+    if opts.check:
+        return run_check(opts)
+    for what, path in (("--log", args.log), ("--relations", args.relations)):
+        if not Path(path).is_file():
+            raise ValueError(f"{what} {path}: no such file")
+    specs = args.localizers or [*localizers.available(), STRONG_ICP]
+    for spec in specs:
+        name, params = parse_spec(spec)
+        localizers.make(name, **params)  # fail fast on unknown names and bad parameters
+    scans = args.scans if args.scans is not None else (QUICK_SCANS if opts.quick else None)
+    if scans is not None and scans < 2:
+        raise ValueError(f"--scans must be >= 2, got {scans}")
+    base = {"log": str(Path(args.log).resolve()), "log_sha256": sha256_file(args.log),
+            "relations": str(Path(args.relations).resolve()),
+            "relations_sha256": sha256_file(args.relations), "scans": scans, "seed": 0}
+    configs = [{**base, "localizer": spec} for spec in ["raw odometry", *specs]]
+    records = run_sweep(replay_task, configs, opts, desc="real")
+    first = records[0]["result"]
+    title = (f"{Path(args.log).name}: {first['scans']} scans, {first['relations']} relations "
+             f"(translation mean +/- std; relations <= {SHORT_GAP_S:.0f} s apart: local accuracy)")
+    rows = [_row(r["config"]["localizer"], r) for r in records]
+    rows += [{"localizer": label, "trans": _fmt_pm(mean, std) if std else f"{mean:.3f}"}
+             for label, mean, std in PAPER_ROWS]
+    print(format_table(rows, COLUMNS, title))
+    summary = {"log": base["log"], "relations": base["relations"], "scans": first["scans"],
+               "relation_count": first["relations"],
+               "paper_rows": [{"method": m, "trans_mean_m": a, "trans_std_m": s}
+                              for m, a, s in PAPER_ROWS],
+               "localizers": {r["config"]["localizer"]: {"key": r["key"], **r["result"]["score"],
+                                                         "ok_false_share":
+                                                             r["result"]["ok_false_share"],
+                                                         "timing": r.get("timing")}
+                              for r in records}}
+    write_json_atomic(opts.out / "real_summary.json", summary)
+    try:
+        _plot(opts.out / "real_trajectories.png", records)
+    except ImportError:
+        print("matplotlib not installed: no trajectory plot")
+    print(f"results in {opts.out}")
+    return 0

@@ -1,0 +1,285 @@
+"""The simulated SICK LMS 200: beam layout, range modes and the sensor's errors.
+
+Implements the `corridor_env.laser_source.LaserSource` protocol. From the protocol
+reference (``lms200-protocol.md`` sections 5.9, 7, 8):
+
+* variants 180 deg at 1 or 0.5 deg (181 / 361 beams) and 100 deg at 1, 0.5 or 0.25 deg
+  (101 / 201 / 401 beams); beam 0 on the scanner's right, counter-clockwise;
+* range modes ``"80m"`` (cm units, 1 cm steps, largest value 81.82 m) and ``"8m"`` (mm
+  units, 1 mm steps, largest value 8.182 m); readings are quantized to the step;
+* systematic error (typ. +/-4 cm in cm mode, +/-15 mm in mm mode): a per-beam offset drawn
+  uniformly in +/- that amplitude by `SimulatedLMS200.calibrate` (the env calls it on
+  every reset with its generator; zero until then); statistical error 1 sigma = 5 mm;
+* special values mapped per REP-117: no echo (nothing hit) and beyond range -> ``+inf``;
+  dazzle and weak echo -> ``nan`` (weak echoes are likelier at grazing incidence);
+* optional mixed pixels at depth edges (a reading between the near and the far surface)
+  and motion during the sweep: one mirror revolution takes 13.32 ms, 0.5/0.25 deg scans
+  interlace 2/4 revolutions, and each beam is cast from where the scanner is when that
+  beam fires (constant robot velocity over the sweep);
+* a mount pose on the robot: several scanners are several `SimulatedLMS200` objects.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from corridor_env.config import require_in, require_non_negative, require_range
+from corridor_env.geometry import Pose2D, Scan
+from corridor_env.laser_source import ScanGeometry
+
+__all__ = ["LMS200Config", "SimulatedLMS200", "REVOLUTION_S", "RANGE_MODES"]
+
+REVOLUTION_S = 0.01332
+"""One mirror revolution [s] (75 Hz)."""
+
+RANGE_MODES = {
+    # mode: (step [m], largest valid reading [m], datasheet systematic amplitude [m])
+    "80m": (0.01, 81.82, 0.04),
+    "8m": (0.001, 8.182, 0.015),
+}
+_VARIANTS = {(180, 1.0), (180, 0.5), (100, 1.0), (100, 0.5), (100, 0.25)}
+
+
+@dataclass(frozen=True)
+class LMS200Config:
+    """Configuration of one simulated LMS 200.
+
+    ``fov_deg``: 180 or 100; ``resolution_deg``: 1, 0.5 or 0.25 (0.25 only with 100);
+    ``range_mode``: ``"80m"`` (cm) or ``"8m"`` (mm); ``mount``: (x [m], y [m], theta
+    [rad]) of the scanner on the robot (default: front centre of the 0.6 m box);
+    ``systematic_error`` [m]: amplitude of the per-beam offsets (None: the datasheet's
+    4 cm / 15 mm for the mode); ``sigma`` [m]: 1-sigma statistical error;
+    ``weak_echo_probability``: chance per beam of a weak-echo NaN at normal incidence,
+    ``grazing_weak_echo_probability``: the chance at incidence beyond
+    ``grazing_angle_deg``; ``dazzle_probability``: chance per beam of a dazzle NaN;
+    ``mixed_pixel_probability``: chance that a beam at a depth edge (neighbour range
+    differs by more than ``mixed_pixel_edge`` [m]) reads a mix of both surfaces;
+    ``motion_distortion``: cast each beam from the scanner's pose at its firing time.
+    """
+
+    fov_deg: int = 180
+    resolution_deg: float = 1.0
+    range_mode: str = "80m"
+    mount: tuple[float, float, float] = (0.25, 0.0, 0.0)
+    systematic_error: float | None = None
+    sigma: float = 0.005
+    weak_echo_probability: float = 0.0
+    grazing_weak_echo_probability: float = 0.0
+    grazing_angle_deg: float = 80.0
+    dazzle_probability: float = 0.0
+    mixed_pixel_probability: float = 0.0
+    mixed_pixel_edge: float = 0.3
+    motion_distortion: bool = False
+
+    def __post_init__(self) -> None:
+        require_in(self, "fov_deg", (180, 100))
+        require_in(self, "resolution_deg", (1.0, 0.5, 0.25))
+        if (self.fov_deg, float(self.resolution_deg)) not in _VARIANTS:
+            raise ValueError(
+                f"LMS200Config: {self.fov_deg} deg / {self.resolution_deg} deg is not an LMS 200 "
+                f"variant; valid: {sorted(_VARIANTS)}"
+            )
+        require_in(self, "range_mode", tuple(RANGE_MODES))
+        try:
+            mx, my, mt = (float(v) for v in self.mount)
+        except (TypeError, ValueError):
+            raise ValueError(f"LMS200Config.mount must be (x, y, theta), got {self.mount!r}") from None
+        Pose2D(mx, my, mt)  # finite check
+        if self.systematic_error is not None:
+            require_non_negative(self, "systematic_error")
+        require_non_negative(self, "sigma", "mixed_pixel_edge")
+        for name in ("weak_echo_probability", "grazing_weak_echo_probability",
+                     "dazzle_probability", "mixed_pixel_probability"):
+            require_range(self, name, 0.0, 1.0)
+        require_range(self, "grazing_angle_deg", 0.0, 90.0)
+
+    @property
+    def n_beams(self) -> int:
+        """Readings per scan."""
+        return int(round(self.fov_deg / self.resolution_deg)) + 1
+
+    @property
+    def revolutions(self) -> int:
+        """Mirror revolutions per scan (1, 2 or 4)."""
+        return int(round(1.0 / self.resolution_deg))
+
+    @property
+    def range_step(self) -> float:
+        """Quantization step [m] of the range mode."""
+        return RANGE_MODES[self.range_mode][0]
+
+    @property
+    def range_max(self) -> float:
+        """Largest valid reading [m] of the range mode."""
+        return RANGE_MODES[self.range_mode][1]
+
+    @property
+    def systematic_amplitude(self) -> float:
+        """Amplitude [m] of the per-beam systematic offsets."""
+        if self.systematic_error is not None:
+            return float(self.systematic_error)
+        return RANGE_MODES[self.range_mode][2]
+
+    @property
+    def geometry(self) -> ScanGeometry:
+        """Beam layout and range limits of this variant and mode."""
+        return ScanGeometry(
+            n_beams=self.n_beams,
+            angle_min=-math.radians(self.fov_deg) / 2.0,
+            angle_increment=math.radians(self.resolution_deg),
+            range_min=0.0,
+            range_max=self.range_max,
+        )
+
+    def beam_times(self) -> NDArray[np.float64]:
+        """Firing time [s] of each beam after the scan's first beam: the mirror turns
+        1 deg per REVOLUTION_S / 360; interlaced variants fire the x.00 deg beams in the
+        first revolution, the next offset in the second, and so on."""
+        i = np.arange(self.n_beams)
+        k = self.revolutions
+        revolution = i % k
+        whole_degrees = (i // k).astype(np.float64)
+        return revolution * REVOLUTION_S + whole_degrees * REVOLUTION_S / 360.0
+
+
+class SimulatedLMS200:
+    """A simulated LMS 200 mounted on the robot (a `LaserSource`).
+
+    ``measure(world, pose, stamp, rng)`` casts from the scanner's mount on the robot at
+    true pose ``pose`` into ``world`` (anything with `World.cast`; `World.robot_velocity`
+    is used for motion distortion when present) and applies the sensor model.
+    """
+
+    def __init__(self, config: LMS200Config | None = None) -> None:
+        self.config = config or LMS200Config()
+        c = self.config
+        self._geometry = c.geometry
+        self._angles = np.ascontiguousarray(self._geometry.angles)
+        self._times = c.beam_times()
+        self._mount = Pose2D(*c.mount)
+        self.bias = np.zeros(c.n_beams)
+        self._cos_grazing = math.cos(math.radians(c.grazing_angle_deg))
+        n = c.n_beams
+        self._ox = np.empty(n)
+        self._oy = np.empty(n)
+        self._world_angles = np.empty(n)
+        self._index = np.empty(n, dtype=np.int64)
+        self._cast_max = c.range_max + 1.0  # noise may pull a slightly farther hit in range
+
+    @property
+    def geometry(self) -> ScanGeometry:
+        """Beam layout and range limits."""
+        return self._geometry
+
+    @property
+    def mount(self) -> Pose2D:
+        """The scanner's pose on the robot."""
+        return self._mount
+
+    def calibrate(self, rng: np.random.Generator) -> None:
+        """Draw this unit's per-beam systematic offsets with ``rng`` (uniform in +/- the
+        systematic amplitude)."""
+        a = self.config.systematic_amplitude
+        self.bias = rng.uniform(-a, a, self.config.n_beams) if a > 0 else np.zeros(self.config.n_beams)
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+    def sensor_pose(self, pose: Pose2D) -> Pose2D:
+        """World pose of the scanner for robot pose ``pose``."""
+        return pose.compose(self._mount)
+
+    def true_ranges(self, world, pose: Pose2D) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+        """Exact distances [m] (``inf``: nothing within range) and hit segment indices from
+        the scanner's mount at robot pose ``pose``, with motion over the sweep if on."""
+        c = self.config
+        m = self._mount
+        ct, st = math.cos(pose.theta), math.sin(pose.theta)
+        sx = pose.x + ct * m.x - st * m.y
+        sy = pose.y + st * m.x + ct * m.y
+        sth = pose.theta + m.theta
+        n = c.n_beams
+        if c.motion_distortion and hasattr(world, "robot_velocity"):
+            vx, vy, w = world.robot_velocity()
+            t = self._times
+            th = pose.theta + w * t
+            rx, ry = pose.x + vx * t, pose.y + vy * t
+            cth, sth_ = np.cos(th), np.sin(th)
+            self._ox[:] = rx + cth * m.x - sth_ * m.y
+            self._oy[:] = ry + sth_ * m.x + cth * m.y
+            np.add(self._angles, th + m.theta, out=self._world_angles)
+        else:
+            self._ox.fill(sx)
+            self._oy.fill(sy)
+            np.add(self._angles, sth, out=self._world_angles)
+        r = np.empty(n)
+        world.cast_into(self._ox, self._oy, self._world_angles, self._cast_max, r, self._index)
+        return r, self._index
+
+    def apply_model(self, ranges: NDArray[np.float64], index: NDArray[np.int64], world,
+                    rng: np.random.Generator) -> NDArray[np.float64]:
+        """Turn exact distances into LMS readings (REP-117 values), in place where it can."""
+        c = self.config
+        hit = np.isfinite(ranges)
+        if c.mixed_pixel_probability > 0.0:
+            _mix_edges(ranges, hit, c.mixed_pixel_edge, c.mixed_pixel_probability, rng)
+        r = ranges + self.bias
+        if c.sigma > 0.0:
+            r += c.sigma * rng.standard_normal(r.shape)
+        step = c.range_step
+        r = np.round(r / step) * step
+        np.maximum(r, 0.0, out=r)
+        r[r > c.range_max] = np.inf  # beyond range (code 1FF7h) and no echo (1FFFh)
+        if c.weak_echo_probability > 0.0 or c.grazing_weak_echo_probability > 0.0:
+            d = world.segment_direction(index.reshape(-1)).reshape(*index.shape, 2)
+            a = self._world_angles
+            # |sin| of the beam-to-surface angle = cos of the incidence angle
+            cos_inc = np.abs(np.cos(a) * d[..., 1] - np.sin(a) * d[..., 0])
+            p = np.where(cos_inc < self._cos_grazing, c.grazing_weak_echo_probability,
+                         c.weak_echo_probability)
+            r[(rng.random(r.shape) < p) & hit] = np.nan  # weak echo (1FFBh)
+        if c.dazzle_probability > 0.0:
+            r[rng.random(r.shape) < c.dazzle_probability] = np.nan  # dazzle (1FFEh)
+        return r
+
+    def measure(self, world, pose: Pose2D, stamp: float, rng: np.random.Generator) -> Scan:
+        """One scan at robot pose ``pose`` [world frame], first beam at ``stamp`` [s]."""
+        ranges, index = self.true_ranges(world, pose)
+        r = self.apply_model(ranges, index, world, rng)
+        g = self._geometry
+        c = self.config
+        return Scan(
+            ranges=r,
+            angle_min=g.angle_min,
+            angle_increment=g.angle_increment,
+            range_min=g.range_min,
+            range_max=g.range_max,
+            stamp=stamp,
+            time_increment=REVOLUTION_S / 360.0 * c.resolution_deg,
+            scan_time=REVOLUTION_S * c.revolutions,
+        )
+
+
+def _mix_edges(ranges: NDArray[np.float64], hit: NDArray[np.bool_], edge: float, p: float,
+               rng: np.random.Generator) -> None:
+    """Where neighbouring beams straddle a depth jump of more than ``edge`` [m], replace
+    the far beam, with probability ``p``, by a random mix of the near and far range."""
+    both = hit[..., :-1] & hit[..., 1:]
+    near = np.where(both, np.minimum(ranges[..., :-1], ranges[..., 1:]), 0.0)
+    far = np.where(both, np.maximum(ranges[..., :-1], ranges[..., 1:]), 0.0)
+    jump = far - near > edge
+    draw = rng.random(jump.shape)
+    w = rng.random(jump.shape)
+    chosen = jump & (draw < p)
+    if not chosen.any():
+        return
+    mixed = near + w * (far - near)
+    far_is_right = ranges[..., 1:] >= ranges[..., :-1]
+    right = ranges[..., 1:]
+    left = ranges[..., :-1]
+    right[chosen & far_is_right] = mixed[chosen & far_is_right]
+    left[chosen & ~far_is_right] = mixed[chosen & ~far_is_right]

@@ -1,0 +1,119 @@
+"""Wheel encoders and dead reckoning with the error sources of the thesis's section 2.1.
+
+The motors turn the wheels at the commanded nominal surface speed; the encoders count
+whole ticks of that rotation (``encoder_ticks`` per wheel revolution). The true ground
+speed differs: each wheel's true diameter is off by a relative error drawn once per
+episode, the true track width likewise, and every control step each wheel slips by a
+random fraction. Dead reckoning integrates the tick counts with the *nominal* wheel
+radius and track width, so all of these errors show up as drift. All draws come from
+the generator passed in (the env's ``np_random``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from corridor_env.config import require_non_negative, require_positive
+from corridor_env.geometry import Pose2D
+
+__all__ = ["OdometryConfig", "WheelErrors", "Odometry"]
+
+
+@dataclass(frozen=True)
+class OdometryConfig:
+    """Encoder resolution and error magnitudes.
+
+    ``encoder_ticks``: ticks per wheel revolution; ``wheel_diameter_error``: 1-sigma
+    relative error of each wheel's true diameter (drawn per episode);
+    ``track_width_error``: 1-sigma relative error of the true track width (per episode);
+    ``slip``: 1-sigma of the fraction of ground speed lost per wheel per control step
+    (a wheel only loses motion: the loss is ``|N(0, slip)|``, capped at 1).
+    """
+
+    encoder_ticks: int = 4096
+    wheel_diameter_error: float = 0.002
+    track_width_error: float = 0.005
+    slip: float = 0.01
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.encoder_ticks, int) or self.encoder_ticks < 1:
+            raise ValueError(
+                f"OdometryConfig.encoder_ticks must be a positive integer, got {self.encoder_ticks!r}"
+            )
+        require_positive(self, "encoder_ticks")
+        require_non_negative(self, "wheel_diameter_error", "track_width_error", "slip")
+
+
+@dataclass(frozen=True)
+class WheelErrors:
+    """One episode's true-vs-nominal factors: ``left_scale``/``right_scale`` = true/nominal
+    wheel diameter, ``track_scale`` = true/nominal track width."""
+
+    left_scale: float = 1.0
+    right_scale: float = 1.0
+    track_scale: float = 1.0
+
+    @classmethod
+    def draw(cls, config: OdometryConfig, rng: np.random.Generator) -> WheelErrors:
+        """Draw the per-episode errors of ``config`` with ``rng``."""
+        d = rng.standard_normal(3)
+        return cls(
+            1.0 + config.wheel_diameter_error * float(d[0]),
+            1.0 + config.wheel_diameter_error * float(d[1]),
+            1.0 + config.track_width_error * float(d[2]),
+        )
+
+
+class Odometry:
+    """Encoder tick counters and the dead-reckoned pose in the odometry frame.
+
+    The odometry frame is the robot's start pose: `pose` starts at (0, 0, 0).
+    """
+
+    def __init__(self, config: OdometryConfig, wheel_radius: float, track_width: float) -> None:
+        self.config = config
+        self.wheel_radius = wheel_radius
+        self.track_width = track_width
+        self._rad_per_tick = 2.0 * math.pi / config.encoder_ticks
+        self._metres_per_tick = self._rad_per_tick * wheel_radius
+        self.reset()
+
+    def reset(self) -> None:
+        """Zero the wheel angles, the tick counts and the pose."""
+        self.wheel_angle = [0.0, 0.0]  # true wheel rotation [rad]
+        self.ticks = [0, 0]
+        self.x = self.y = self.theta = 0.0
+
+    @property
+    def pose(self) -> Pose2D:
+        """Dead-reckoned pose in the odometry frame."""
+        return Pose2D(self.x, self.y, self.theta)
+
+    def slip_factors(self, rng: np.random.Generator) -> tuple[float, float]:
+        """This step's ground-speed factors (left, right) in [0, 1] from wheel slip."""
+        if self.config.slip == 0.0:
+            return 1.0, 1.0
+        s = np.abs(rng.standard_normal(2)) * self.config.slip
+        return max(1.0 - float(s[0]), 0.0), max(1.0 - float(s[1]), 0.0)
+
+    def advance(self, left_speed: float, right_speed: float, dt: float) -> None:
+        """Turn the wheels at nominal surface speeds [m/s] for ``dt`` [s], count the ticks
+        and integrate the pose from them (midpoint rule on the arc)."""
+        r = self.wheel_radius
+        d_ticks = []
+        for k, v in enumerate((left_speed, right_speed)):
+            self.wheel_angle[k] += v * dt / r
+            t = math.floor(self.wheel_angle[k] / self._rad_per_tick)
+            d_ticks.append(t - self.ticks[k])
+            self.ticks[k] = t
+        dl = d_ticks[0] * self._metres_per_tick
+        dr = d_ticks[1] * self._metres_per_tick
+        ds = 0.5 * (dl + dr)
+        dth = (dr - dl) / self.track_width
+        mid = self.theta + 0.5 * dth
+        self.x += ds * math.cos(mid)
+        self.y += ds * math.sin(mid)
+        self.theta = math.remainder(self.theta + dth, 2.0 * math.pi)

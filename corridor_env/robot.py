@@ -1,0 +1,115 @@
+"""The differential-drive robot: a dynamic pymunk box driven by its two side wheels.
+
+Each control step the commanded left/right wheel surface speeds are clipped to the
+motor limit ``max_wheel_speed`` and reached no faster than ``max_wheel_accel`` allows.
+The wheels' true ground speeds (after the unequal-diameter and slip errors of
+`corridor_env.odometry`) give the body's forward and angular velocity through the
+robot's true track width; pymunk then moves the box and resolves contacts with walls
+and people, so a robot pushing into a wall stops while its wheels keep turning.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import pymunk
+
+from corridor_env.config import require_positive
+from corridor_env.geometry import Pose2D
+from corridor_env.world import ROBOT_COLLISION_TYPE, World
+
+__all__ = ["RobotConfig", "Robot"]
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """Robot geometry and motor limits.
+
+    ``length``, ``width`` [m]: the box (x forward); ``mass`` [kg]; ``wheel_radius`` [m]
+    and ``track_width`` [m] (distance between the side wheels' contact points), nominal
+    values; ``max_wheel_speed`` [m/s]: wheel surface speed limit (also the action
+    bound); ``max_wheel_accel`` [m/s^2]: how fast a wheel's speed may change;
+    ``substeps``: pymunk steps per control step.
+    """
+
+    length: float = 0.6
+    width: float = 0.5
+    mass: float = 40.0
+    wheel_radius: float = 0.1
+    track_width: float = 0.45
+    max_wheel_speed: float = 1.0
+    max_wheel_accel: float = 2.0
+    substeps: int = 2
+
+    def __post_init__(self) -> None:
+        require_positive(self, "length", "width", "mass", "wheel_radius", "track_width",
+                         "max_wheel_speed", "max_wheel_accel")
+        if not isinstance(self.substeps, int) or self.substeps < 1:
+            raise ValueError(f"RobotConfig.substeps must be a positive integer, got {self.substeps!r}")
+
+
+class Robot:
+    """The robot's body in a `World`, with its current wheel speeds.
+
+    ``wheel_speeds`` [m/s] are the nominal surface speeds the motors run at (what the
+    encoders see); ``ground_scale`` (left, right) and ``true_track`` [m] turn them into
+    the true motion (set from the drawn odometry errors).
+    """
+
+    def __init__(self, config: RobotConfig, world: World, pose: Pose2D) -> None:
+        self.config = config
+        self.world = world
+        moment = pymunk.moment_for_box(config.mass, (config.length, config.width))
+        self.body = pymunk.Body(config.mass, moment)
+        self.body.position = (pose.x, pose.y)
+        self.body.angle = pose.theta
+        self.shape = pymunk.Poly.create_box(self.body, (config.length, config.width))
+        self.shape.collision_type = ROBOT_COLLISION_TYPE
+        self.shape.friction = 0.5
+        world.space.add(self.body, self.shape)
+        world.robot = self
+        self.wheel_speeds = (0.0, 0.0)
+        self.ground_scale = (1.0, 1.0)
+        self.true_track = config.track_width
+        self.collided = False
+        world.space.on_collision(ROBOT_COLLISION_TYPE, None, begin=self._on_contact)
+
+    def _on_contact(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        self.collided = True
+
+    @property
+    def pose(self) -> Pose2D:
+        """True pose of the box centre (world frame)."""
+        x, y = self.body.position
+        return Pose2D(x, y, self.body.angle)
+
+    def pose_tuple(self) -> tuple[float, float, float]:
+        """True pose as a plain (x, y, theta) tuple, theta wrapped to (-pi, pi]."""
+        x, y = self.body.position
+        return x, y, math.remainder(self.body.angle, 2.0 * math.pi)
+
+    def command(self, left: float, right: float, dt: float) -> tuple[float, float]:
+        """Move the wheel speeds toward the command (clipped to the motor limit) within
+        the acceleration limit over ``dt`` [s]; returns the new wheel speeds [m/s]."""
+        c = self.config
+        dv = c.max_wheel_accel * dt
+        vmax = c.max_wheel_speed
+        out = []
+        for target, now in ((left, self.wheel_speeds[0]), (right, self.wheel_speeds[1])):
+            target = min(max(target, -vmax), vmax)
+            out.append(min(max(target, now - dv), now + dv))
+        self.wheel_speeds = (out[0], out[1])
+        return self.wheel_speeds
+
+    def before_substep(self, h: float) -> None:
+        """Set the body's velocity from the wheels' true ground speeds for a pymunk step
+        of ``h`` [s] (called by `World.step`). The velocity points along the heading at
+        mid-step, so pymunk's Euler step follows the arc to second order."""
+        vl = self.wheel_speeds[0] * self.ground_scale[0]
+        vr = self.wheel_speeds[1] * self.ground_scale[1]
+        v = 0.5 * (vl + vr)
+        w = (vr - vl) / self.true_track
+        a = self.body.angle + 0.5 * w * h
+        self.body.velocity = (v * math.cos(a), v * math.sin(a))
+        self.body.angular_velocity = w

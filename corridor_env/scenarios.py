@@ -1,0 +1,444 @@
+"""Scenario library: corridor layouts described in TOML, validated, and sampled per episode.
+
+A scenario file describes free space as a union of shapely shapes (``corridor``: a
+polyline buffered to a width with flat ends; ``room``: an axis-aligned rectangle;
+``area``: any polygon; ``door``: a rectangle that opens a gap between two of them),
+minus ``obstacle`` shapes (boxes, polygons, round pillars). The walls are the boundary of
+that free space. ``start``/``goal`` give nominal poses with uniform jitter,
+``random_obstacles`` scatters boxes per episode and ``mover`` entries are people walking
+along a path. Every random draw uses the generator passed to `Scenario.sample` (the
+env's ``np_random``). Errors name the file and the field, e.g.
+``straight.toml: corridor[0].width must be > 0``.
+
+Built-in scenarios live in ``corridor_env/scenarios/*.toml``; `load` takes a built-in
+name or a path.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString, MultiLineString, Point, Polygon, box
+from shapely.geometry.base import BaseGeometry
+
+from corridor_env.geometry import Pose2D
+
+__all__ = [
+    "Scenario",
+    "Layout",
+    "MoverSpec",
+    "RandomObstacles",
+    "load",
+    "available",
+    "from_mapping",
+    "SCENARIO_DIR",
+]
+
+SCENARIO_DIR = Path(__file__).with_name("scenarios")
+
+_TOP_KEYS = {"name", "description", "corridor", "room", "area", "door", "obstacle",
+             "start", "goal", "random_obstacles", "mover"}
+
+
+@dataclass(frozen=True)
+class MoverSpec:
+    """A person walking back and forth along ``path`` (K, 2) [m] at ``speed`` [m/s], as a
+    square of side ``size`` [m]. ``phase`` [m] is where along the path it starts (None:
+    drawn uniformly per episode)."""
+
+    path: tuple[tuple[float, float], ...]
+    speed: float
+    size: float
+    phase: float | None = None
+
+    @property
+    def length(self) -> float:
+        """Length of the path [m]."""
+        return float(LineString(self.path).length)
+
+    def position(self, distance: float) -> tuple[float, float]:
+        """Where the mover is after walking ``distance`` [m] from the path start (it
+        turns around at each end)."""
+        length = self.length
+        s = math.fmod(distance, 2.0 * length)
+        if s < 0.0:
+            s += 2.0 * length
+        if s > length:
+            s = 2.0 * length - s
+        p = LineString(self.path).interpolate(s)
+        return float(p.x), float(p.y)
+
+
+@dataclass(frozen=True)
+class RandomObstacles:
+    """``count`` = (min, max) boxes with sides in ``size`` = (min, max) [m], placed inside
+    ``region`` = (xmin, ymin, xmax, ymax) [m], wholly in free space and at least
+    ``clearance`` [m] from the start and goal."""
+
+    count: tuple[int, int]
+    size: tuple[float, float]
+    region: tuple[float, float, float, float]
+    clearance: float = 1.0
+
+
+@dataclass(frozen=True)
+class Layout:
+    """One episode's world: the walls actually present, the start pose and the goal."""
+
+    free_space: BaseGeometry
+    walls: MultiLineString
+    start: Pose2D
+    goal: tuple[float, float]
+    movers: tuple[MoverSpec, ...]
+    obstacles: tuple[Polygon, ...]
+
+    def segments(self) -> np.ndarray:
+        """The walls as an (M, 4) array of segments [ax, ay, bx, by] [m]."""
+        return wall_segments(self.walls)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario: nominal free space, walls (shapely), start and goal.
+
+    ``start_jitter`` = (dx, dy, dtheta) and ``goal_jitter`` = (dx, dy) are uniform
+    half-widths [m, rad] of the per-episode draws.
+    """
+
+    name: str
+    description: str
+    source: str
+    free_space: BaseGeometry
+    walls: MultiLineString
+    start: Pose2D
+    goal: tuple[float, float]
+    start_jitter: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    goal_jitter: tuple[float, float] = (0.0, 0.0)
+    random_obstacles: RandomObstacles | None = None
+    movers: tuple[MoverSpec, ...] = ()
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        """(xmin, ymin, xmax, ymax) of the walls [m]."""
+        return tuple(float(v) for v in self.walls.bounds)  # type: ignore[return-value]
+
+    def segments(self) -> np.ndarray:
+        """The nominal walls as an (M, 4) array [ax, ay, bx, by] [m]."""
+        return wall_segments(self.walls)
+
+    def sample(
+        self,
+        rng: np.random.Generator | None,
+        start: Pose2D | None = None,
+        goal: Sequence[float] | None = None,
+    ) -> Layout:
+        """Draw one episode's layout with ``rng`` (None: the nominal layout, no draws).
+
+        ``start``/``goal`` override the drawn ones; they must lie in free space.
+        """
+        if start is None:
+            start = self.start
+            if rng is not None and any(self.start_jitter):
+                d = rng.uniform(-1.0, 1.0, 3) * np.asarray(self.start_jitter)
+                start = Pose2D(start.x + d[0], start.y + d[1], start.theta + d[2])
+        if goal is None:
+            goal = self.goal
+            if rng is not None and any(self.goal_jitter):
+                d = rng.uniform(-1.0, 1.0, 2) * np.asarray(self.goal_jitter)
+                goal = (goal[0] + d[0], goal[1] + d[1])
+        goal = _point(goal, "goal")
+        free = self.free_space
+        for what, (x, y) in (("start", (start.x, start.y)), ("goal", goal)):
+            if not free.contains(Point(x, y)):
+                raise ValueError(f"scenario {self.name!r}: {what} ({x:.3f}, {y:.3f}) is not in free space")
+        obstacles: list[Polygon] = []
+        if rng is not None and self.random_obstacles is not None:
+            obstacles = _place_boxes(self.random_obstacles, free, start, goal, rng)
+            if obstacles:
+                free = free.difference(shapely.unary_union(obstacles))
+        movers = tuple(
+            MoverSpec(m.path, m.speed, m.size,
+                      m.phase if m.phase is not None or rng is None else
+                      float(rng.uniform(0.0, 2.0 * m.length)))
+            for m in self.movers
+        )
+        return Layout(free, _boundary(free), start, goal, movers, tuple(obstacles))
+
+
+def wall_segments(walls: BaseGeometry) -> np.ndarray:
+    """All straight pieces of a (multi)line geometry as an (M, 4) array [m]."""
+    rows = []
+    for line in getattr(walls, "geoms", [walls]):
+        c = np.asarray(line.coords, dtype=np.float64)
+        if len(c) >= 2:
+            rows.append(np.hstack([c[:-1], c[1:]]))
+    if not rows:
+        return np.zeros((0, 4))
+    segs = np.vstack(rows)
+    keep = np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1]) > 1e-9
+    return np.ascontiguousarray(segs[keep])
+
+
+def _boundary(free: BaseGeometry) -> MultiLineString:
+    b = shapely.line_merge(free.boundary) if not free.is_empty else MultiLineString()
+    if isinstance(b, LineString):
+        return MultiLineString([b])
+    return b
+
+
+def _place_boxes(spec: RandomObstacles, free: BaseGeometry, start: Pose2D,
+                 goal: tuple[float, float], rng: np.random.Generator) -> list[Polygon]:
+    n = int(rng.integers(spec.count[0], spec.count[1] + 1))
+    keep_clear = shapely.unary_union(
+        [Point(start.x, start.y).buffer(spec.clearance), Point(*goal).buffer(spec.clearance)]
+    )
+    xmin, ymin, xmax, ymax = spec.region
+    placed: list[Polygon] = []
+    for _ in range(20 * n):  # bounded rejection sampling
+        if len(placed) == n:
+            break
+        w, h = rng.uniform(spec.size[0], spec.size[1], 2)
+        cx, cy = rng.uniform(xmin, xmax), rng.uniform(ymin, ymax)
+        angle = rng.uniform(0.0, math.pi)
+        cand = shapely.affinity.rotate(box(cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2),
+                                       angle, use_radians=True)
+        if free.contains(cand) and not cand.intersects(keep_clear) and not any(
+            cand.intersects(p) for p in placed
+        ):
+            placed.append(cand)
+    return placed
+
+
+# -- reading -------------------------------------------------------------------------------
+
+class _Reader:
+    """Field access with errors that name the file and the field."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, field: str, message: str) -> ValueError:
+        return ValueError(f"{self.source}: {field} {message}")
+
+    def table(self, data: Any, field: str) -> Mapping[str, Any]:
+        if not isinstance(data, Mapping):
+            raise self.fail(field, f"must be a table, got {type(data).__name__}")
+        return data
+
+    def tables(self, data: Mapping[str, Any], key: str) -> list[Mapping[str, Any]]:
+        value = data.get(key, [])
+        if isinstance(value, Mapping):
+            value = [value]
+        if not isinstance(value, list):
+            raise self.fail(key, "must be an array of tables ([[" + key + "]])")
+        return [self.table(v, f"{key}[{i}]") for i, v in enumerate(value)]
+
+    def keys(self, data: Mapping[str, Any], field: str, allowed: set[str]) -> None:
+        unknown = sorted(set(data) - allowed)
+        if unknown:
+            raise self.fail(field, f"has unknown key(s) {', '.join(unknown)}; "
+                                   f"allowed: {', '.join(sorted(allowed))}")
+
+    def number(self, data: Mapping[str, Any], key: str, field: str, default: Any = None,
+               positive: bool = False, non_negative: bool = False) -> float:
+        if key not in data:
+            if default is None:
+                raise self.fail(f"{field}.{key}", "is missing")
+            return float(default)
+        value = data[key]
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+            raise self.fail(f"{field}.{key}", f"must be a finite number, got {value!r}")
+        if positive and value <= 0:
+            raise self.fail(f"{field}.{key}", f"must be > 0, got {value!r}")
+        if non_negative and value < 0:
+            raise self.fail(f"{field}.{key}", f"must be >= 0, got {value!r}")
+        return float(value)
+
+    def vector(self, data: Mapping[str, Any], key: str, field: str, n: int,
+               default: Any = None, non_negative: bool = False) -> tuple[float, ...]:
+        if key not in data:
+            if default is None:
+                raise self.fail(f"{field}.{key}", "is missing")
+            return tuple(default)
+        value = data[key]
+        if not isinstance(value, list) or len(value) != n:
+            raise self.fail(f"{field}.{key}", f"must be a list of {n} numbers, got {value!r}")
+        out = []
+        for i, v in enumerate(value):
+            out.append(self.number({"v": v}, "v", f"{field}.{key}[{i}]",
+                                   non_negative=non_negative))
+        return tuple(out)
+
+    def points(self, data: Mapping[str, Any], key: str, field: str, min_len: int) -> list:
+        value = data.get(key)
+        if not isinstance(value, list) or len(value) < min_len:
+            raise self.fail(f"{field}.{key}", f"must be a list of at least {min_len} [x, y] points")
+        return [self.vector({"p": p}, "p", f"{field}.{key}[{i}]", 2) for i, p in enumerate(value)]
+
+
+def _point(value: Sequence[float], what: str) -> tuple[float, float]:
+    try:
+        x, y = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} must be a pair of numbers (x, y) [m], got {value!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise ValueError(f"{what} must be finite, got {value!r}")
+    return x, y
+
+
+def _valid_polygon(r: _Reader, geom: BaseGeometry, field: str) -> BaseGeometry:
+    if geom.is_empty or not geom.is_valid or geom.area <= 0.0:
+        raise r.fail(field, "does not describe a valid polygon of positive area")
+    return geom
+
+
+def _shape(r: _Reader, t: Mapping[str, Any], field: str, kind: str) -> BaseGeometry:
+    """One free-space or obstacle shape of the given table kind."""
+    if kind == "corridor":
+        r.keys(t, field, {"path", "width"})
+        pts = r.points(t, "path", field, 2)
+        width = r.number(t, "width", field, positive=True)
+        geom = LineString(pts).buffer(width / 2.0, cap_style="flat", join_style="mitre")
+    elif kind in ("room", "door"):
+        r.keys(t, field, {"min", "max"})
+        lo = r.vector(t, "min", field, 2)
+        hi = r.vector(t, "max", field, 2)
+        if not (hi[0] > lo[0] and hi[1] > lo[1]):
+            raise r.fail(f"{field}.max", f"must exceed {field}.min in x and y, got {hi} <= {lo}")
+        geom = box(lo[0], lo[1], hi[0], hi[1])
+    elif kind == "area":
+        r.keys(t, field, {"polygon"})
+        geom = Polygon(r.points(t, "polygon", field, 3))
+    else:  # obstacle
+        r.keys(t, field, {"shape", "center", "size", "angle", "radius", "polygon"})
+        shape = t.get("shape", "box")
+        if shape == "box":
+            r.keys(t, field, {"shape", "center", "size", "angle"})
+            cx, cy = r.vector(t, "center", field, 2)
+            w, h = r.vector(t, "size", field, 2)
+            if w <= 0 or h <= 0:
+                raise r.fail(f"{field}.size", f"must be positive, got {[w, h]}")
+            angle = r.number(t, "angle", field, default=0.0)
+            geom = shapely.affinity.rotate(box(cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2),
+                                           angle, use_radians=True)
+        elif shape == "pillar":
+            r.keys(t, field, {"shape", "center", "radius"})
+            cx, cy = r.vector(t, "center", field, 2)
+            radius = r.number(t, "radius", field, positive=True)
+            geom = Point(cx, cy).buffer(radius, quad_segs=3)  # a 12-sided column
+        elif shape == "polygon":
+            r.keys(t, field, {"shape", "polygon"})
+            geom = Polygon(r.points(t, "polygon", field, 3))
+        else:
+            raise r.fail(f"{field}.shape", f"must be 'box', 'pillar' or 'polygon', got {shape!r}")
+    return _valid_polygon(r, geom, field)
+
+
+def from_mapping(data: Mapping[str, Any], source: str = "<scenario>") -> Scenario:
+    """Validate a parsed scenario table; ``source`` names it in errors."""
+    r = _Reader(source)
+    data = r.table(data, "scenario")
+    r.keys(data, "scenario", _TOP_KEYS)
+    name = data.get("name", Path(source).stem)
+    if not isinstance(name, str) or not name:
+        raise r.fail("name", f"must be a non-empty string, got {name!r}")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise r.fail("description", "must be a string")
+    pieces = [
+        _shape(r, t, f"{kind}[{i}]", kind)
+        for kind in ("corridor", "room", "area", "door")
+        for i, t in enumerate(r.tables(data, kind))
+    ]
+    if not pieces:
+        raise r.fail("scenario", "needs at least one corridor, room or area")
+    free = shapely.unary_union(pieces)
+    obstacles = [_shape(r, t, f"obstacle[{i}]", "obstacle")
+                 for i, t in enumerate(r.tables(data, "obstacle"))]
+    if obstacles:
+        free = free.difference(shapely.unary_union(obstacles))
+    free = shapely.set_precision(free, 1e-9)
+
+    st = r.table(data.get("start"), "start")
+    r.keys(st, "start", {"pose", "jitter"})
+    sx, sy, sth = r.vector(st, "pose", "start", 3)
+    start_jitter = r.vector(st, "jitter", "start", 3, default=(0.0, 0.0, 0.0), non_negative=True)
+    gt = r.table(data.get("goal"), "goal")
+    r.keys(gt, "goal", {"position", "jitter"})
+    goal = r.vector(gt, "position", "goal", 2)
+    goal_jitter = r.vector(gt, "jitter", "goal", 2, default=(0.0, 0.0), non_negative=True)
+    for field, (x, y), (jx, jy) in (("start", (sx, sy), start_jitter[:2]),
+                                   ("goal", goal, goal_jitter)):
+        if not free.contains(box(x - jx, y - jy, x + jx, y + jy).buffer(1e-6)):
+            raise r.fail(field, f"at ({x}, {y}) with jitter ({jx}, {jy}) is not inside free space")
+
+    random_obstacles = None
+    if "random_obstacles" in data:
+        ro = r.table(data["random_obstacles"], "random_obstacles")
+        r.keys(ro, "random_obstacles", {"count", "size", "region", "clearance"})
+        lo_n, hi_n = r.vector(ro, "count", "random_obstacles", 2, non_negative=True)
+        if lo_n != int(lo_n) or hi_n != int(hi_n) or hi_n < lo_n:
+            raise r.fail("random_obstacles.count", f"must be integers [min, max], got {[lo_n, hi_n]}")
+        size = r.vector(ro, "size", "random_obstacles", 2)
+        if not 0 < size[0] <= size[1]:
+            raise r.fail("random_obstacles.size", f"must be 0 < min <= max, got {list(size)}")
+        region = r.vector(ro, "region", "random_obstacles", 4)
+        if not (region[2] > region[0] and region[3] > region[1]):
+            raise r.fail("random_obstacles.region", "must be [xmin, ymin, xmax, ymax] with max > min")
+        clearance = r.number(ro, "clearance", "random_obstacles", default=1.0, non_negative=True)
+        random_obstacles = RandomObstacles((int(lo_n), int(hi_n)), size, region, clearance)  # type: ignore[arg-type]
+
+    movers = []
+    for i, t in enumerate(r.tables(data, "mover")):
+        field = f"mover[{i}]"
+        r.keys(t, field, {"path", "speed", "size", "phase"})
+        path = r.points(t, "path", field, 2)
+        if LineString(path).length <= 0:
+            raise r.fail(f"{field}.path", "must have positive length")
+        speed = r.number(t, "speed", field, default=1.0, non_negative=True)
+        size = r.number(t, "size", field, default=0.4, positive=True)
+        phase = r.number(t, "phase", field, non_negative=True) if "phase" in t else None
+        movers.append(MoverSpec(tuple(path), speed, size, phase))  # type: ignore[arg-type]
+
+    return Scenario(
+        name=name, description=description, source=source, free_space=free,
+        walls=_boundary(free), start=Pose2D(sx, sy, sth), goal=goal,  # type: ignore[arg-type]
+        start_jitter=start_jitter, goal_jitter=goal_jitter,  # type: ignore[arg-type]
+        random_obstacles=random_obstacles, movers=tuple(movers),
+    )
+
+
+def available() -> list[str]:
+    """Names of the built-in scenarios."""
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+
+
+def load(spec: str | Path | Scenario) -> Scenario:
+    """A built-in scenario by name, a TOML file by path, or a `Scenario` as is."""
+    if isinstance(spec, Scenario):
+        return spec
+    if not isinstance(spec, str | Path):
+        raise ValueError(f"scenario must be a name, a path or a Scenario, got {type(spec).__name__}")
+    path = Path(spec)
+    if path.suffix != ".toml":
+        builtin = SCENARIO_DIR / f"{spec}.toml"
+        if not builtin.is_file():
+            raise ValueError(f"unknown scenario {str(spec)!r}; built-in: {', '.join(available())}"
+                             " (or give a path to a .toml file)")
+        path = builtin
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read scenario file ({exc.strerror})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: invalid TOML: {exc}") from None
+    return from_mapping(data, source=str(path.name if path.parent == SCENARIO_DIR else path))

@@ -1,0 +1,258 @@
+"""Point-to-line ICP kernels: scan normals, a uniform grid for nearest neighbours, and a
+robust Gauss-Newton solve with a Gaussian pose prior.
+
+Written by hand with numba (``@njit(cache=True)``) because the ICP baseline must update
+in about 0.3 ms on a 181-beam scan (design section 8): a scipy ``cKDTree`` query plus the
+numpy algebra costs ~0.1 ms per iteration in Python overhead alone. One production path.
+
+Conventions: reference points ``ref`` (M, 2) with unit normals ``nrm`` (M, 2) live in
+the reference (world) frame; the solve finds the pose ``x = (tx, ty, theta)`` that maps
+the scan's points ``src`` (N, 2, sensor frame) onto them, minimizing
+
+    sum_i rho(n_i . (R(theta) p_i + t - q_i)) / sigma^2 + (x - mu)^T P (x - mu)
+
+with ``q_i`` the nearest reference point within the gate, ``rho`` the Cauchy kernel of
+scale ``kernel_m``, and ``mu``, ``P`` the prior mean and information (odometry).
+A reference point whose normal faces away from the sensor position is never matched (it
+is a surface seen from its other side, behind a wall).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["scan_normals", "build_grid", "nearest_distances", "icp_solve", "GRID_MAX_CELLS"]
+
+GRID_MAX_CELLS = 1 << 20
+"""The grid coarsens its cells rather than allocate more than this many."""
+
+
+@njit(cache=True)
+def scan_normals(points: np.ndarray, half_window: int, max_gap: float,
+                 max_flatness: float) -> tuple[np.ndarray, np.ndarray]:
+    """Unit normals of beam-ordered points from a PCA of each point's neighbours.
+
+    Neighbours are the points up to ``half_window`` places either side, walking outwards
+    only while consecutive points are closer than ``max_gap`` [m]. A point gets a normal
+    (``ok``) when it has at least 3 points in its neighbourhood and the smaller eigenvalue
+    of their covariance is at most ``max_flatness`` times the larger (a locally straight
+    surface). Normals point towards the sensor (origin).
+    """
+    n = points.shape[0]
+    normals = np.zeros((n, 2))
+    ok = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        lo = i
+        while lo > 0 and i - lo < half_window:
+            dx = points[lo, 0] - points[lo - 1, 0]
+            dy = points[lo, 1] - points[lo - 1, 1]
+            if dx * dx + dy * dy > max_gap * max_gap:
+                break
+            lo -= 1
+        hi = i
+        while hi < n - 1 and hi - i < half_window:
+            dx = points[hi + 1, 0] - points[hi, 0]
+            dy = points[hi + 1, 1] - points[hi, 1]
+            if dx * dx + dy * dy > max_gap * max_gap:
+                break
+            hi += 1
+        m = hi - lo + 1
+        if m < 3:
+            continue
+        mx = 0.0
+        my = 0.0
+        for j in range(lo, hi + 1):
+            mx += points[j, 0]
+            my += points[j, 1]
+        mx /= m
+        my /= m
+        sxx = 0.0
+        sxy = 0.0
+        syy = 0.0
+        for j in range(lo, hi + 1):
+            dx = points[j, 0] - mx
+            dy = points[j, 1] - my
+            sxx += dx * dx
+            sxy += dx * dy
+            syy += dy * dy
+        half_tr = 0.5 * (sxx + syy)
+        disc = math.sqrt(max(0.25 * (sxx - syy) ** 2 + sxy * sxy, 0.0))
+        big = half_tr + disc
+        small = half_tr - disc
+        if big <= 0.0 or small > max_flatness * big:
+            continue
+        # eigenvector of the small eigenvalue
+        if abs(sxy) > 1e-15:
+            nx = sxy
+            ny = small - sxx
+        elif sxx <= syy:
+            nx = 1.0
+            ny = 0.0
+        else:
+            nx = 0.0
+            ny = 1.0
+        norm = math.sqrt(nx * nx + ny * ny)
+        nx /= norm
+        ny /= norm
+        if nx * points[i, 0] + ny * points[i, 1] > 0.0:
+            nx = -nx
+            ny = -ny
+        normals[i, 0] = nx
+        normals[i, 1] = ny
+        ok[i] = True
+    return normals, ok
+
+
+@njit(cache=True)
+def build_grid(points: np.ndarray, cell: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A uniform grid over ``points`` (M >= 1, 2) for fixed-radius neighbour queries.
+
+    Returns ``meta = [min_x, min_y, cell, nx, ny]``, ``start`` (nx*ny+1) offsets and
+    ``order`` (M): the points of cell ``c`` are ``order[start[c]:start[c+1]]``. Cells are
+    at least ``cell`` [m] wide (wider if the extent would need more than GRID_MAX_CELLS).
+    """
+    min_x = points[:, 0].min()
+    min_y = points[:, 1].min()
+    span_x = points[:, 0].max() - min_x
+    span_y = points[:, 1].max() - min_y
+    while (int(span_x / cell) + 1) * (int(span_y / cell) + 1) > GRID_MAX_CELLS:
+        cell *= 2.0
+    nx = int(span_x / cell) + 1
+    ny = int(span_y / cell) + 1
+    m = points.shape[0]
+    ids = np.empty(m, dtype=np.int64)
+    for k in range(m):
+        ix = min(int((points[k, 0] - min_x) / cell), nx - 1)
+        iy = min(int((points[k, 1] - min_y) / cell), ny - 1)
+        ids[k] = ix * ny + iy
+    order = np.argsort(ids, kind="mergesort")
+    start = np.zeros(nx * ny + 1, dtype=np.int64)
+    for k in range(m):
+        start[ids[k] + 1] += 1
+    for c in range(nx * ny):
+        start[c + 1] += start[c]
+    meta = np.array([min_x, min_y, cell, float(nx), float(ny)])
+    return meta, start, order
+
+
+@njit(cache=True)
+def _nearest(qx: float, qy: float, ref: np.ndarray, meta: np.ndarray, start: np.ndarray,
+             order: np.ndarray) -> tuple[int, float]:
+    """Index of the nearest reference point among the 3 x 3 cells around (qx, qy) and its
+    squared distance (-1, inf when none)."""
+    min_x, min_y, cell = meta[0], meta[1], meta[2]
+    nx, ny = int(meta[3]), int(meta[4])
+    fx = (qx - min_x) / cell
+    fy = (qy - min_y) / cell
+    best = -1
+    best_d2 = np.inf
+    if fx < -1.0 or fy < -1.0 or fx >= nx + 1.0 or fy >= ny + 1.0:
+        return best, best_d2
+    cx = int(math.floor(fx))
+    cy = int(math.floor(fy))
+    for ix in range(max(cx - 1, 0), min(cx + 2, nx)):
+        for iy in range(max(cy - 1, 0), min(cy + 2, ny)):
+            c = ix * ny + iy
+            for k in range(start[c], start[c + 1]):
+                j = order[k]
+                dx = ref[j, 0] - qx
+                dy = ref[j, 1] - qy
+                d2 = dx * dx + dy * dy
+                if d2 < best_d2:
+                    best_d2 = d2
+                    best = j
+    return best, best_d2
+
+
+@njit(cache=True)
+def nearest_distances(points: np.ndarray, ref: np.ndarray, meta: np.ndarray, start: np.ndarray,
+                      order: np.ndarray) -> np.ndarray:
+    """Distance [m] from each point to its nearest reference point, searched in the 3 x 3
+    grid cells around it (inf when none is that close)."""
+    out = np.empty(points.shape[0])
+    for i in range(points.shape[0]):
+        _, d2 = _nearest(points[i, 0], points[i, 1], ref, meta, start, order)
+        out[i] = math.sqrt(d2)
+    return out
+
+
+@njit(cache=True)
+def icp_solve(src: np.ndarray, ref: np.ndarray, nrm: np.ndarray, meta: np.ndarray,
+              start: np.ndarray, order: np.ndarray, x0: np.ndarray, prior_mean: np.ndarray,
+              prior_info: np.ndarray, gate_start: float, gate_end: float, gate_decay: float,
+              kernel_m: float, sigma_m: float, max_iterations: int, tol_m: float,
+              tol_rad: float) -> tuple[np.ndarray, np.ndarray, int, int, float]:
+    """Robust point-to-line Gauss-Newton from ``x0``; see the module docstring.
+
+    The correspondence gate shrinks from ``gate_start`` to ``gate_end`` [m] by the factor
+    ``gate_decay`` per iteration; the solve stops once the gate is at its end and a step
+    is below ``tol_m`` and ``tol_rad``. Returns ``(x, H_data, n_matched, iterations,
+    mean_abs_residual)``; ``H_data`` is the information of the scan term alone (3 x 3).
+    """
+    x = x0.copy()
+    gate = gate_start
+    h_data = np.zeros((3, 3))
+    matched = 0
+    mean_abs = np.inf
+    inv_s2 = 1.0 / (sigma_m * sigma_m)
+    iterations = 0
+    while iterations < max_iterations:
+        iterations += 1
+        c = math.cos(x[2])
+        s = math.sin(x[2])
+        h = np.zeros((3, 3))
+        g = np.zeros(3)
+        matched = 0
+        abs_sum = 0.0
+        gate2 = gate * gate
+        for i in range(src.shape[0]):
+            px = c * src[i, 0] - s * src[i, 1]
+            py = s * src[i, 0] + c * src[i, 1]
+            qx = px + x[0]
+            qy = py + x[1]
+            j, d2 = _nearest(qx, qy, ref, meta, start, order)
+            if j < 0 or d2 > gate2:
+                continue
+            n0 = nrm[j, 0]
+            n1 = nrm[j, 1]
+            if n0 * (x[0] - ref[j, 0]) + n1 * (x[1] - ref[j, 1]) <= 0.0:
+                continue  # the surface faces away from the sensor: seen from its other side
+            r = n0 * (qx - ref[j, 0]) + n1 * (qy - ref[j, 1])
+            u = r / kernel_m
+            w = inv_s2 / (1.0 + u * u)
+            j0 = n0
+            j1 = n1
+            j2 = -n0 * py + n1 * px
+            h[0, 0] += w * j0 * j0
+            h[0, 1] += w * j0 * j1
+            h[0, 2] += w * j0 * j2
+            h[1, 1] += w * j1 * j1
+            h[1, 2] += w * j1 * j2
+            h[2, 2] += w * j2 * j2
+            g[0] += w * j0 * r
+            g[1] += w * j1 * r
+            g[2] += w * j2 * r
+            matched += 1
+            abs_sum += abs(r)
+        h[1, 0] = h[0, 1]
+        h[2, 0] = h[0, 2]
+        h[2, 1] = h[1, 2]
+        h_data = h.copy()
+        mean_abs = abs_sum / matched if matched > 0 else np.inf
+        d = x - prior_mean
+        d[2] = math.atan2(math.sin(d[2]), math.cos(d[2]))
+        h += prior_info
+        g += prior_info @ d
+        if matched < 3 and prior_info[0, 0] <= 0.0:
+            break
+        step = -np.linalg.solve(h + 1e-12 * np.eye(3), g)
+        x += step
+        at_end = gate <= gate_end
+        gate = max(gate_end, gate * gate_decay)
+        if at_end and math.hypot(step[0], step[1]) < tol_m and abs(step[2]) < tol_rad:
+            break
+    x[2] = math.atan2(math.sin(x[2]), math.cos(x[2]))
+    return x, h_data, matched, iterations, mean_abs

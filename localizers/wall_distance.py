@@ -1,0 +1,339 @@
+"""Thesis method 3 (section 5): localization from the distances to the walls.
+
+Steps, as in the thesis:
+
+1. irrelevant-point elimination (5.1): a point with fewer than ``min_neighbours`` other
+   points within its distance threshold is dropped. The threshold is ``neighbour_radius``
+   or, for far points, ``neighbour_beams`` beam spacings at the point's range, whichever
+   is larger (the thesis's fixed threshold would drop every wall beyond a few metres,
+   where the beams are farther apart than it);
+2. wall categorization (5.2) into opposite, left and right walls. Heading along the
+   corridor (|psi| < ``heading_tolerance``, psi the heading relative to the nearest map
+   axis), from the slopes between consecutive points (5.2.2): points whose slope is within
+   ``slope_range`` of the expected wall direction are kept; opposite walls are runs whose
+   consecutive slopes differ by less than ``slope_threshold`` (and whose consecutive x values
+   differ by less than ``wall_gap``, the side walls' rule applied to x); side walls are runs whose
+   consecutive y values differ by less than ``wall_gap``, left at y > 0 and right at y < 0.
+   Turned (5.2.3), by the line-generation search: every line ``y = m x + k`` (side walls;
+   ``x = m y + k`` for opposite walls, whose m in the thesis's form would be unbounded) with
+   m around the expected slope and k over the scan's extent is tried and the points that
+   satisfy it, within ``search_step``, are collected;
+3. the longest wall of each category is the most appropriate one (5.2.2.x.1);
+4. its line equation comes from a least squares fit of its points (5.3);
+5. the distance to each wall is eq. 5.2, ``|k| / sqrt(m^2 + 1)`` (the robot at the origin),
+   and the position changes by the change of the distances to the same walls between
+   consecutive scans (5.4); theta comes from the side walls' slopes.
+
+Frames: REP-103, y to the left. The thesis's y points right, so its left walls at
+negative y are at positive y here, and its "heading left: positive side-wall slopes" is
+negative slopes here.
+
+Assumptions, checked on every scan: the walls are straight and aligned with the map axes
+(a wall's normal is one of +x, +y, -x, -y of the world frame the pose is given in), so the
+distance to a wall changes only by the robot's motion along that axis; the heading is
+known to better than 45 deg from the previous estimate and the odometry. When no wall is
+found, or the walls found are not mutually parallel or perpendicular, the estimate is
+``ok=False`` and the pose is carried forward. A world axis with no wall in the scan (the
+along-corridor axis when the corridor's end is out of sight) is unobservable: that
+component is taken from the odometry increment and named in ``Estimate.unobservable``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from corridor_env.config import require_positive, require_range
+from corridor_env.geometry import Pose2D, Scan, wrap_angle
+from localizers.base import Estimate, Localizer
+from localizers.features.neighbours import neighbour_counts
+from localizers.features.segment import fit_line, scan_points
+from localizers.mounting import as_mount, sensor_motion
+
+__all__ = ["Wall", "WallDistanceLocalizer", "WallDistanceParams", "point_line_distance"]
+
+CATEGORIES = ("opposite", "left", "right")
+_HALF_PI = 0.5 * math.pi
+
+
+@dataclass(frozen=True)
+class WallDistanceParams:
+    """Method 3 settings.
+
+    ``neighbour_radius`` [m], ``neighbour_beams``, ``min_neighbours``: irrelevant-point
+    elimination (5.1).
+    ``heading_tolerance`` [rad]: |psi| below it uses the parallel procedure (5.2.2).
+    ``slope_range`` [rad]: how far a consecutive-point slope may be from the expected wall
+    direction. ``slope_threshold`` [rad]: largest difference of consecutive slopes on one
+    opposite wall. ``wall_gap`` [m]: largest difference of the y (side walls) or x (opposite
+    walls) values of consecutive points of one wall. ``search_range`` [rad] and ``search_step`` [rad, m]: the
+    line-generation search's slope range around the expected direction, its angle step and
+    its k step (5.2.3). ``max_beam_gap``: beams that may lie between consecutive points of
+    one generated wall. ``min_wall_points``, ``min_wall_length`` [m]: what counts as a wall.
+    ``max_wall_jump`` [m]: a change of a wall distance farther than this from the odometry's
+    prediction means a different wall, and is not used. ``laser_mount``: the sensor's pose
+    in the robot frame.
+    """
+
+    neighbour_radius: float = 0.3
+    neighbour_beams: float = 2.5
+    min_neighbours: int = 2
+    heading_tolerance: float = math.radians(5.0)
+    slope_range: float = math.radians(10.0)
+    slope_threshold: float = math.radians(8.0)
+    wall_gap: float = 0.15
+    search_range: float = math.radians(10.0)
+    search_step: tuple[float, float] = (math.radians(0.5), 0.05)
+    max_beam_gap: int = 3
+    min_wall_points: int = 5
+    min_wall_length: float = 0.5
+    max_wall_jump: float = 0.1
+    laser_mount: Pose2D = Pose2D()
+
+    def __post_init__(self) -> None:
+        as_mount(self)
+        require_positive(self, "neighbour_radius", "neighbour_beams", "heading_tolerance", "slope_range",
+                         "slope_threshold", "wall_gap", "search_range", "min_wall_length",
+                         "max_wall_jump")
+        require_range(self, "min_neighbours", 0, 100_000)
+        require_range(self, "min_wall_points", 2, 100_000)
+        require_range(self, "max_beam_gap", 1, 100_000)
+        require_range(self, "heading_tolerance", 0.0, math.pi / 4)
+        step = tuple(self.search_step)
+        if len(step) != 2 or not all(isinstance(v, int | float) and v > 0 for v in step):
+            raise ValueError(
+                f"WallDistanceParams.search_step must be (angle step [rad] > 0, k step [m] > 0), "
+                f"got {self.search_step!r}")
+        object.__setattr__(self, "search_step", (float(step[0]), float(step[1])))
+
+
+@dataclass(frozen=True)
+class Wall:
+    """The most appropriate wall of one category, in the sensor frame.
+
+    ``line``: ``(m, k)`` of ``y = m x + k`` (side walls) or of ``x = m y + k`` (opposite
+    walls). ``distance`` [m]: eq. 5.2. ``angle`` [rad]: the wall's direction in (-pi/2,
+    pi/2]. ``start``, ``end`` [m]: its extreme points; ``n_points``: points on it.
+    """
+
+    category: str
+    line: tuple[float, float]
+    distance: float
+    angle: float
+    start: tuple[float, float]
+    end: tuple[float, float]
+    n_points: int
+
+    @property
+    def length(self) -> float:
+        """Length [m]."""
+        return math.hypot(self.end[0] - self.start[0], self.end[1] - self.start[1])
+
+
+def point_line_distance(m: float, k: float, x0: float = 0.0, y0: float = 0.0) -> float:
+    """Eq. 5.2: the distance [m] from ``(x0, y0)`` to the line ``y = m x + k``."""
+    return abs(m * x0 - y0 + k) / math.sqrt(m * m + 1.0)
+
+
+def _wrap_half(a: NDArray[np.float64] | float) -> NDArray[np.float64] | float:
+    """An undirected line angle wrapped to [-pi/2, pi/2)."""
+    return (np.asarray(a) + _HALF_PI) % math.pi - _HALF_PI
+
+
+def _make_wall(category: str, pts: NDArray[np.float64]) -> Wall:
+    centre, u = fit_line(pts)
+    s = (pts - centre) @ u
+    a, b = centre + s.min() * u, centre + s.max() * u
+    angle = float(_wrap_half(math.atan2(u[1], u[0])))
+    if category == "opposite":  # x = m y + k; eq. 5.2 with x and y exchanged
+        m = math.tan(_HALF_PI - angle) if angle != 0.0 else math.inf
+        k = centre[0] - m * centre[1]
+    else:
+        m = math.tan(angle)
+        k = centre[1] - m * centre[0]
+    distance = point_line_distance(m, k) if math.isfinite(m) else abs(float(centre[0]))
+    return Wall(category, (m, k), distance, angle, (a[0], a[1]), (b[0], b[1]), len(pts))
+
+
+def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
+    """[start, stop) ranges of the True runs of a boolean array."""
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], mask.view(np.int8), [0]))))
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True))
+
+
+class WallDistanceLocalizer(Localizer):
+    """Thesis section 5: the pose from the distances to axis-aligned walls; see the module
+    docstring for the steps and the assumptions."""
+
+    name: ClassVar[str] = "wall_distance"
+    Params: ClassVar[type] = WallDistanceParams
+
+    def _reset(self, scan: Scan, pose: Pose2D) -> None:
+        self._sensor = pose.compose(self.params.laser_mount)
+        walls = self.find_walls(scan, self._sensor.theta)
+        self._distances = self._axis_distances(walls, self._sensor.theta)
+
+    # -- the thesis's steps ------------------------------------------------------------
+    def relevant_points(self, scan: Scan) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
+        """Step 1 (5.1): the scan's points with enough neighbours, in beam order, and their
+        beam indices."""
+        p: WallDistanceParams = self.params
+        pts, beams = scan_points(scan)
+        radius = np.maximum(p.neighbour_radius,
+                            p.neighbour_beams * abs(scan.angle_increment) * scan.ranges[beams])
+        keep = neighbour_counts(pts, radius) >= p.min_neighbours
+        return pts[keep], beams[keep]
+
+    def find_walls(self, scan: Scan, heading: float) -> dict[str, Wall]:
+        """Steps 1-4: the most appropriate wall of each category found in ``scan``, for a
+        sensor heading ``heading`` [rad] in the map frame."""
+        pts, beams = self.relevant_points(scan)
+        if len(pts) < self.params.min_wall_points:
+            return {}
+        psi = float(wrap_angle(heading - _HALF_PI * round(heading / _HALF_PI)))
+        if abs(psi) < self.params.heading_tolerance:
+            candidates = self._parallel_walls(pts, psi)
+        else:
+            candidates = self._generated_walls(pts, beams, psi)
+        walls = {}
+        for category, groups in candidates.items():
+            found = [_make_wall(category, g) for g in groups if len(g) >= self.params.min_wall_points]
+            found = [w for w in found if w.length >= self.params.min_wall_length]
+            if found:
+                walls[category] = max(found, key=lambda w: w.length)  # the longest (5.2.2.x.1)
+        return walls
+
+    def _parallel_walls(self, pts: NDArray[np.float64], psi: float
+                        ) -> dict[str, list[NDArray[np.float64]]]:
+        """5.2.2: walls from the slopes between consecutive points."""
+        p: WallDistanceParams = self.params
+        d = np.diff(pts, axis=0)
+        slope = _wrap_half(np.arctan2(d[:, 1], d[:, 0]))  # direction of each consecutive pair
+        out: dict[str, list[NDArray[np.float64]]] = {c: [] for c in CATEGORIES}
+        # opposite walls: slopes near the expected direction, consecutive slopes agreeing
+        near = np.abs(_wrap_half(slope - (_HALF_PI - psi))) < p.slope_range
+        agree = near[:-1] & near[1:] & (np.abs(_wrap_half(np.diff(slope))) < p.slope_threshold)
+        for a, b in _runs(agree):
+            group = pts[a : b + 2]
+            cuts = np.flatnonzero(np.abs(np.diff(group[:, 0])) >= p.wall_gap) + 1
+            out["opposite"].extend(g for g in np.split(group, cuts) if g[:, 0].mean() > 0.0)
+        # side walls: slopes near the corridor direction, split where y jumps
+        side = np.abs(_wrap_half(slope + psi)) < p.slope_range
+        for a, b in _runs(side):
+            group = pts[a : b + 1]
+            cuts = np.flatnonzero(np.abs(np.diff(group[:, 1])) >= p.wall_gap) + 1
+            for piece in np.split(group, cuts):
+                y = piece[:, 1].mean()
+                out["left" if y > 0.0 else "right"].append(piece)  # REP-103: left is +y
+        return out
+
+    def _generated_walls(self, pts: NDArray[np.float64], beams: NDArray[np.intp], psi: float
+                         ) -> dict[str, list[NDArray[np.float64]]]:
+        """5.2.3: the line-generation search. For each slope in the range, the points that
+        satisfy each k (within the k step, measured perpendicular to the line) are counted
+        at once by binning ``k_i = y_i - m x_i``; the best lines of each category are kept,
+        their points cut into walls where more than ``max_beam_gap`` beams lie between two
+        consecutive ones (a line through points of several walls is not a wall)."""
+        p: WallDistanceParams = self.params
+        angle_step, k_step = p.search_step
+        offsets = np.arange(-p.search_range, p.search_range + 0.5 * angle_step, angle_step)
+        out: dict[str, list[NDArray[np.float64]]] = {c: [] for c in CATEGORIES}
+        for kind, expected in (("side", -psi), ("opposite", _HALF_PI - psi)):
+            phi = expected + offsets  # candidate directions
+            normal_offset = -np.sin(phi)[:, None] * pts[:, 0] + np.cos(phi)[:, None] * pts[:, 1]
+            cell = np.floor(normal_offset / k_step).astype(np.int64)
+            base = cell.min()
+            width = int(cell.max() - base) + 1
+            flat = np.arange(len(phi))[:, None] * width + (cell - base)
+            counts = np.bincount(flat.ravel(), minlength=len(phi) * width)
+            for best in np.argsort(counts, kind="stable")[::-1][:6]:
+                if counts[best] < p.min_wall_points:
+                    break
+                row, col = divmod(int(best), width)
+                on_line = cell[row] == col + base
+                members, member_beams = pts[on_line], beams[on_line]
+                cuts = np.flatnonzero(np.diff(member_beams) > p.max_beam_gap) + 1
+                pieces = [self._refine(pts, beams, piece, piece_beams, k_step)
+                          for piece, piece_beams in zip(np.split(members, cuts),
+                                                        np.split(member_beams, cuts), strict=True)
+                          if len(piece) >= p.min_wall_points]
+                rho = (col + base + 0.5) * k_step
+                if kind == "opposite":
+                    # normal (-sin phi, cos phi) with phi ~ pi/2 - psi points to -x: in front
+                    if rho < 0.0:
+                        out["opposite"].extend(pieces)
+                else:
+                    out["left" if rho > 0.0 else "right"].extend(pieces)
+        return out
+
+    @staticmethod
+    def _refine(pts: NDArray[np.float64], beams: NDArray[np.intp], piece: NDArray[np.float64],
+                piece_beams: NDArray[np.intp], tolerance: float) -> NDArray[np.float64]:
+        """The points of ``piece``'s beam range within ``tolerance`` [m] of its fitted line:
+        the grid cell's band holds only part of a wall whose slope falls between steps."""
+        centre, u = fit_line(piece)
+        span = (beams >= piece_beams[0]) & (beams <= piece_beams[-1])
+        rel = pts[span] - centre
+        return pts[span][np.abs(u[0] * rel[:, 1] - u[1] * rel[:, 0]) < tolerance]
+
+    # -- step 5: distances and the pose -------------------------------------------------
+    def _axis_distances(self, walls: dict[str, Wall], heading: float) -> dict[int, float]:
+        """Wall distances keyed by the world axis of the wall's direction from the robot:
+        0 +x, 1 +y, 2 -x, 3 -y."""
+        base = round(heading / _HALF_PI)
+        turn = {"opposite": 0, "left": 1, "right": -1}
+        return {(base + turn[c]) % 4: w.distance for c, w in walls.items()}
+
+    def _update(self, scan: Scan, odom: Pose2D | None) -> Estimate:
+        p: WallDistanceParams = self.params
+        mount = p.laser_mount
+        motion = sensor_motion(odom if odom is not None else Pose2D(), mount)
+        predicted = self._sensor.compose(motion)
+        walls = self.find_walls(scan, predicted.theta)
+        features = tuple(walls.values())
+        info = {"walls": {c: w.distance for c, w in walls.items()}}
+        if not walls:
+            self._advance(predicted, {})
+            return self.carry_forward(odom, "no wall found", features=features, info=info)
+        # theta from the side walls' slopes (the opposite wall without side walls)
+        sides = [w for c, w in walls.items() if c != "opposite"]
+        angles = [w.angle for w in sides] or [float(_wrap_half(walls["opposite"].angle - _HALF_PI))]
+        if max(angles) - min(angles) > p.slope_range:
+            self._advance(predicted, {})
+            return self.carry_forward(
+                odom, f"side walls not parallel ({np.degrees(angles).round(1).tolist()} deg): "
+                "the walls are not aligned with the map axes", features=features, info=info)
+        weights = [w.n_points for w in sides] or [1]
+        psi_measured = -float(np.average(angles, weights=weights))
+        axis = _HALF_PI * round(predicted.theta / _HALF_PI)
+        theta = axis + psi_measured
+        if abs(wrap_angle(theta - predicted.theta)) > math.pi / 4:
+            self._advance(predicted, {})
+            return self.carry_forward(odom, "measured heading more than 45 deg from the "
+                                      "prediction", features=features, info=info)
+        distances = self._axis_distances(walls, theta)
+        step = np.array([predicted.x - self._sensor.x, predicted.y - self._sensor.y])
+        moved = [[], []]
+        for key, d in distances.items():
+            if key not in self._distances:
+                continue
+            sign = 1.0 if key < 2 else -1.0  # walls at +x/+y get closer as the robot advances
+            change = -sign * (d - self._distances[key])
+            if abs(change - step[key % 2]) <= p.max_wall_jump:
+                moved[key % 2].append(change)
+        delta = [float(np.mean(m)) if m else float(step[i]) for i, m in enumerate(moved)]
+        sensor = Pose2D(self._sensor.x + delta[0], self._sensor.y + delta[1], theta)
+        self._advance(sensor, distances)
+        robot_axes = ("x", "y") if round(theta / _HALF_PI) % 2 == 0 else ("y", "x")
+        unobservable = tuple(robot_axes[i] for i in (0, 1) if not moved[i])
+        info["axis_distances"] = distances
+        return Estimate(pose=sensor.compose(mount.inverse()), features=features,
+                        unobservable=unobservable, info=info)
+
+    def _advance(self, sensor: Pose2D, distances: dict[int, float]) -> None:
+        self._sensor = sensor
+        self._distances = distances

@@ -1,0 +1,140 @@
+"""The scenario library: every built-in loads, validation names file and field, sampling."""
+
+import numpy as np
+import pytest
+import shapely
+
+from corridor_env import scenarios
+from corridor_env.env import CorridorEnv
+
+REQUIRED = {"straight", "l_turn", "t_junction", "cluttered", "open_doors", "u_trap", "university"}
+MINIMAL = {"corridor": [{"path": [[0, 0], [10, 0]], "width": 2.0}],
+           "start": {"pose": [1, 0, 0]}, "goal": {"position": [9, 0]}}
+
+
+def test_library_has_the_required_scenarios():
+    assert REQUIRED <= set(scenarios.available())
+
+
+@pytest.mark.parametrize("name", scenarios.available())
+def test_every_scenario_runs_an_episode_start(name):
+    env = CorridorEnv(scenario=name)
+    obs, info = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    free = env.world.layout.free_space
+    assert free.contains(shapely.Point(info["pose"].x, info["pose"].y))
+    assert free.contains(shapely.Point(*env.world.goal))
+    assert env.step([0.2, 0.2])[0]["scan"].shape == (181,)
+
+
+def test_straight_corridor_is_30_by_2_m():
+    s = scenarios.load("straight")
+    assert s.bounds == (0.0, -1.0, 30.0, 1.0)
+    assert s.free_space.area == pytest.approx(60.0)
+
+
+def test_university_floor_is_about_60_by_40_m():
+    xmin, ymin, xmax, ymax = scenarios.load("university").bounds
+    assert 55 <= xmax - xmin <= 65 and 35 <= ymax - ymin <= 45
+
+
+def test_u_trap_blocks_the_straight_line_from_start_to_goal():
+    s = scenarios.load("u_trap")
+    line = shapely.LineString([(s.start.x, s.start.y), s.goal])
+    assert not s.free_space.contains(line)
+
+
+def test_doors_open_gaps_into_rooms():
+    s = scenarios.load("open_doors")
+    assert isinstance(s.free_space, shapely.Polygon)  # rooms are connected to the corridor
+    assert s.free_space.area > 60.0
+
+
+def test_random_obstacles_and_movers_are_drawn_from_the_generator():
+    s = scenarios.load("cluttered")
+    a, b = s.sample(np.random.default_rng(1)), s.sample(np.random.default_rng(1))
+    c = s.sample(np.random.default_rng(2))
+    assert shapely.equals(a.walls, b.walls) and not shapely.equals(a.walls, c.walls)
+    lo, hi = s.random_obstacles.count
+    assert lo <= len(a.obstacles) <= hi
+    for box in a.obstacles:
+        assert s.free_space.contains(box)
+    assert a.movers[0].phase == b.movers[0].phase != c.movers[0].phase
+    nominal = s.sample(None)
+    assert nominal.obstacles == () and nominal.start == s.start
+
+
+def test_mover_walks_back_and_forth_along_its_path():
+    m = scenarios.MoverSpec(((0.0, 0.0), (10.0, 0.0)), speed=1.0, size=0.4)
+    assert m.position(3.0) == (3.0, 0.0)
+    assert m.position(13.0) == (7.0, 0.0)
+    assert m.position(20.0) == (0.0, 0.0)
+
+
+@pytest.mark.parametrize(("change", "field"), [
+    ({"corridor": [{"path": [[0, 0], [10, 0]], "width": -1}]}, "corridor[0].width"),
+    ({"corridor": [{"path": [[0, 0]], "width": 2}]}, "corridor[0].path"),
+    ({"corridor": [{"path": [[0, 0], [10, 0]], "width": 2, "colour": 1}]}, "corridor[0]"),
+    ({"start": {"pose": [1, 0]}}, "start.pose"),
+    ({"start": {"pose": [1, 5, 0]}}, "start"),
+    ({"goal": {"position": ["a", 0]}}, "goal.position[0]"),
+    ({"obstacle": [{"shape": "cone", "center": [5, 0]}]}, "obstacle[0].shape"),
+    ({"room": [{"min": [5, 5], "max": [4, 6]}]}, "room[0].max"),
+    ({"random_obstacles": {"count": [3, 1], "size": [0.3, 0.5], "region": [0, 0, 1, 1]}},
+     "random_obstacles.count"),
+    ({"mover": [{"path": [[1, 0], [1, 0]]}]}, "mover[0].path"),
+    ({"lights": True}, "scenario"),
+])
+def test_bad_scenarios_name_the_file_and_field(tmp_path, change, field):
+    import tomllib  # noqa: F401  (files are TOML; build them from dicts via a tiny writer)
+
+    data = {**MINIMAL, **change}
+    path = tmp_path / "bad.toml"
+    path.write_text(_to_toml(data))
+    with pytest.raises(ValueError) as err:
+        scenarios.load(path)
+    assert str(path) in str(err.value) and field in str(err.value)
+
+
+def test_unreadable_and_invalid_toml_name_the_file(tmp_path):
+    with pytest.raises(ValueError, match="missing.toml"):
+        scenarios.load(tmp_path / "missing.toml")
+    bad = tmp_path / "broken.toml"
+    bad.write_text("corridor = [[[")
+    with pytest.raises(ValueError, match="broken.toml: invalid TOML"):
+        scenarios.load(bad)
+    with pytest.raises(ValueError, match="unknown scenario"):
+        scenarios.load("atlantis")
+
+
+def test_a_scenario_file_round_trips_into_the_env(tmp_path):
+    path = tmp_path / "mine.toml"
+    path.write_text(_to_toml(MINIMAL))
+    env = CorridorEnv(scenario=path)
+    _, info = env.reset(seed=0)
+    assert env.scenario.name == "mine" and info["distance_to_goal"] == pytest.approx(8.0)
+
+
+def _to_toml(data):
+    """Tiny TOML writer for the test's flat tables and arrays of tables."""
+    def value(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return '"' + v + '"'
+        if isinstance(v, list):
+            return "[" + ", ".join(value(x) for x in v) + "]"
+        return repr(v)
+
+    lines = []
+    for key, v in data.items():
+        if isinstance(v, dict):
+            lines.append(f"[{key}]")
+            lines += [f"{k} = {value(x)}" for k, x in v.items()]
+        elif isinstance(v, list) and v and isinstance(v[0], dict):
+            for t in v:
+                lines.append(f"[[{key}]]")
+                lines += [f"{k} = {value(x)}" for k, x in t.items()]
+        else:
+            lines.insert(0, f"{key} = {value(v)}")
+    return "\n".join(lines) + "\n"

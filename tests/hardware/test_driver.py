@@ -1,0 +1,195 @@
+"""The driver against the emulator over a real pseudo-terminal (and TCP) with pyserial."""
+
+from __future__ import annotations
+
+import os
+import tty
+
+import numpy as np
+import pytest
+
+from corridor_env.geometry import Pose2D
+from hardware.lms200 import protocol as p
+from hardware.lms200.device import DeviceConfig, Faults
+from hardware.lms200.driver import (
+    LMS200,
+    NoAnswerError,
+    PortBusyError,
+    WrongDeviceError,
+)
+from hardware.lms200.emulator import Emulator, EmulatorConfig, world_source
+
+FAST = EmulatorConfig(time_scale=20.0)
+QUICK = {"settle": 0.02, "probe_timeout": 0.15, "timeout": 0.5, "inter_byte_timeout": 0.2}
+STEP_MM = 7
+
+
+def counting_source():
+    """Each scan k: beam i reads (1000 + 10 k mod 3000 + 7 i) mm; a corrupted scan breaks it."""
+    state = {"k": 0}
+
+    def source(angles, t):
+        k = state["k"]
+        state["k"] += 1
+        return (1000 + 10 * (k % 300) + STEP_MM * np.arange(angles.size)) / 1000.0
+
+    return source
+
+
+def assert_intact(scan, n_beams=181):
+    assert scan.n_beams == n_beams
+    mm = np.rint(scan.ranges * 1000).astype(int)
+    np.testing.assert_array_equal(np.diff(mm), STEP_MM)
+    assert 1000 <= mm[0] < 4000 and (mm[0] - 1000) % 10 == 0
+
+
+@pytest.mark.parametrize("baud", sorted(p.BAUD_CODES))
+@pytest.mark.parametrize("streaming", [True, False])
+def test_every_baud_streaming_and_polling(baud, streaming):
+    with Emulator(counting_source(), config=FAST) as emu:
+        url = emu.serve_pty()
+        with LMS200(url, baud=baud, streaming=streaming, **QUICK) as lms:
+            assert lms.baud == baud and emu.device.baud == baud
+            assert lms.type_string == "LMS200;301063;V02.10"
+            scans = [lms.read_scan() for _ in range(4)]
+            for s in scans:
+                assert_intact(s)
+                assert s.range_max == pytest.approx(8.182)
+                assert s.angle_min == pytest.approx(-np.pi / 2)
+            assert all(a.stamp < b.stamp for a, b in zip(scans, scans[1:], strict=False))
+            assert emu.device.streaming is streaming
+            assert lms.status().baud == baud
+        # shutdown: back at 9600 and silent
+        assert emu.device.baud == 9600 and not emu.device.streaming
+
+
+def test_real_pacing_at_38400():
+    """No time_scale: bytes leave at 38 400 Bd; scans arrive one per transmission."""
+    with Emulator(counting_source()) as emu:
+        url = emu.serve_pty()
+        with LMS200(url, baud=38400, settle=0.05) as lms:
+            scans = [lms.read_scan() for _ in range(3)]
+        for s in scans:
+            assert_intact(s)
+        mm0 = [round(s.ranges[0] * 1000) for s in scans]
+        assert mm0 == sorted(mm0) and len(set(mm0)) == 3  # newest scans, in order
+
+
+def test_tcp_link_and_variants_units():
+    with Emulator(counting_source(), config=FAST) as emu:
+        url = emu.serve_tcp()
+        assert url.startswith("socket://127.0.0.1:")
+        with LMS200(url, baud=38400, angle=100, resolution=50, units="cm", **QUICK) as lms:
+            s = lms.read_scan()
+            assert s.n_beams == 201 and s.angle_min == pytest.approx(-np.radians(50))
+            assert s.range_max == pytest.approx(81.82)
+            cm = np.rint(s.ranges * 100).astype(int)
+            assert set(np.diff(cm)) <= {0, 1}  # 7 mm steps read in whole centimetres
+            assert emu.device.configuration.units == "cm"
+
+
+def test_configuration_eeprom_written_only_when_needed():
+    with Emulator(counting_source(), config=FAST) as emu:
+        url = emu.serve_pty()
+        with LMS200(url, units="cm", measuring_mode=0x00, **QUICK) as lms:
+            assert lms.stats.eeprom_writes == 2  # variant 180/0.5 -> 180/1, then units
+        writes = emu.stats.eeprom_writes
+        assert writes == 2
+        with LMS200(url, units="cm", measuring_mode=0x00, **QUICK) as lms:
+            lms.read_scan()
+            assert lms.stats.eeprom_writes == 0
+        assert emu.stats.eeprom_writes == writes
+        assert emu.stats.commands.get(0x77) == 1
+
+
+def test_simulated_world_ranges_come_back_quantized():
+    world = world_source("straight", Pose2D(1.5, 0.2, 0.0))
+    for units in ("mm", "cm"):
+        with Emulator(world, config=FAST) as emu:
+            url = emu.serve_pty()
+            with LMS200(url, units=units, measuring_mode=0x00, **QUICK) as lms:
+                scan = lms.read_scan()
+        true = world(p.Variant(180, 100).angles, 0.0)
+        want = p.values_to_metres(p.metres_to_values(true, units), units)
+        np.testing.assert_array_equal(scan.ranges, want)
+        unit = 0.001 if units == "mm" else 0.01
+        hit = np.isfinite(want)
+        assert np.all(np.abs(scan.ranges[hit] - true[hit]) <= unit / 2 + 1e-12)
+        if units == "mm":
+            assert np.isposinf(scan.ranges[90])  # 28 m down the corridor: beyond 8.18 m
+
+
+FAULTS = {
+    "bit_errors": Faults(bit_error_rate=2e-4),
+    "dropped_bytes": Faults(drop_rate=2e-4),
+    "cut_telegrams": Faults(cut_rate=0.3),
+    "power_up_message": Faults(power_up=True, power_up_delay=0.02),
+    "reset_mid_stream": Faults(reset_after_scans=3),
+    "streaming_at_other_baud": Faults(streaming_baud=500000),
+    "link_goes_away": Faults(link_drop_after_scans=3, link_down_s=0.3),
+}
+
+
+@pytest.mark.parametrize("name", sorted(FAULTS))
+@pytest.mark.parametrize("line", ["pty", "tcp"])
+def test_faults_never_give_a_corrupted_scan_and_recover(name, line):
+    faults = FAULTS[name]
+    with Emulator(counting_source(), faults=faults, config=FAST,
+                  rng=np.random.default_rng(1)) as emu:
+        url = emu.serve_pty() if line == "pty" else emu.serve_tcp()
+        with LMS200(url, baud=38400, scan_timeout=0.25, **QUICK) as lms:
+            scans = [lms.read_scan() for _ in range(12)]
+            for s in scans:
+                assert_intact(s)
+            st, es = lms.stats, emu.stats
+            if name == "bit_errors":
+                assert es.bits_flipped > 0
+            elif name == "dropped_bytes":
+                assert es.bytes_dropped > 0
+            elif name == "cut_telegrams":
+                assert es.scans_cut > 0 and st.crc_errors > 0
+            elif name == "reset_mid_stream":
+                assert es.resets == 1 and st.restarts >= 1
+            elif name == "streaming_at_other_baud":
+                if line == "pty":
+                    assert es.garbled_bytes > 0  # probes at 9600 heard a 500 kBd stream
+            elif name == "link_goes_away":
+                assert es.link_drops == 1 and st.restarts >= 1
+                if line == "tcp":
+                    assert st.reconnects >= 1
+            assert st.scans == 12 and st.scans + st.skipped_scans <= es.scans_sent
+
+
+def test_wrong_device_type():
+    cfg = DeviceConfig(type_string="PLS101;000000;V01.00 ")
+    with Emulator(counting_source(), device=cfg, config=FAST) as emu:
+        with pytest.raises(WrongDeviceError, match="PLS101"):
+            LMS200(emu.serve_pty(), **QUICK)
+
+
+def test_no_answer_at_any_baud():
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    try:
+        with pytest.raises(NoAnswerError, match="at any baud"):
+            LMS200(os.ttyname(slave), **QUICK)
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
+def test_port_busy():
+    with Emulator(counting_source(), config=FAST) as emu:
+        url = emu.serve_pty()
+        with LMS200(url, **QUICK):
+            with pytest.raises(PortBusyError, match="busy"):
+                LMS200(url, **QUICK)
+
+
+def test_bad_options_are_named():
+    with pytest.raises(ValueError, match="baud"):
+        LMS200("/dev/null", baud=115200)
+    with pytest.raises(ValueError, match="not an LMS 200 variant"):
+        LMS200("/dev/null", angle=180, resolution=25)
+    with pytest.raises(ValueError, match="no field"):
+        LMS200("/dev/null", speed=3)
