@@ -2,7 +2,8 @@
 closed-loop episode (localize -> plan -> control -> step) driven by the thesis's split &
 merge localizer.
 
-Part 1 is the quick localizer comparison (``localizers --quick --replay``): each
+Part 1 is the quick localizer comparison (``localizers --quick --replay``, the same
+runs): each
 scenario and seed is driven once and recorded, and every localizer replays the same
 scans; the tables show drift in % of the distance, ATE, RPE, the share of ``ok=False``
 updates and the update times beside the targets, plus paired comparisons. Part 2 runs
@@ -23,11 +24,9 @@ import numpy as np
 from benchmarks import plots
 from benchmarks.localizer_report import write_report
 from benchmarks.localizer_suite import (
-    QUICK_SCENARIOS,
-    SuiteConfig,
     closed_loop_config,
     closed_loop_task,
-    default_localizers,
+    default_suite,
     run_suite,
 )
 from benchmarks.metrics import distance_travelled
@@ -38,8 +37,7 @@ from corridor_env import scenarios
 
 __all__ = ["add_arguments", "run"]
 
-QUICK_SEEDS = 2
-MAX_STEPS = 1000
+EPISODE_MAX_STEPS = 1000
 
 EPISODE_COLUMNS = [
     Column("scenario", "scenario"),
@@ -88,20 +86,13 @@ def run(args: argparse.Namespace) -> int:
     opts = common_options(args)
     if opts.check:
         return run_check(opts)
-    available = scenarios.available()
-    suite = SuiteConfig(
-        scenarios=tuple(s for s in QUICK_SCENARIOS if s in available) or tuple(available[:1]),
-        seeds=QUICK_SEEDS,
-        localizers=default_localizers(),
-        modes=("replay",),
-        max_steps=MAX_STEPS,
-    )
+    suite = default_suite(quick=True, modes=("replay",))
     print(f"1. localizers {', '.join(suite.localizers)} replayed on {', '.join(suite.scenarios)} "
           f"x {suite.seeds} seeds\n")
     runs = run_suite(suite, opts)
     print(write_report(runs, opts.out, suite.localizers))
     print(f"\n2. one closed-loop episode: {args.localizer} + {args.planner} on {args.scenario}\n")
-    config = closed_loop_config(args.scenario, 0, args.localizer, args.planner, MAX_STEPS)
+    config = closed_loop_config(args.scenario, 0, args.localizer, args.planner, EPISODE_MAX_STEPS)
     (episode,) = run_sweep(closed_loop_task, [config], opts, desc="episode")
     print(_episode_report(episode, opts.out))
     return 0

@@ -19,7 +19,9 @@ from corridor_env import scenarios
 __all__ = ["METRICS", "UPDATE_TARGETS_S", "P99_TARGET_S", "write_report"]
 
 METRICS = ("drift_percent", "ate_rmse_m", "ate_max_m", "rpe_m_per_m", "ok_false_share",
-           "update_median_s", "update_p99_s")
+           "update_median_s", "update_p99_s", "success")
+"""Summarized per group; ``success`` (goal reached without collision) exists in the closed
+loop only."""
 
 UPDATE_TARGETS_S = {"split_merge": 0.5e-3, "wall_distance": 0.5e-3, "ransac_ga": 2e-3,
                     "icp": 0.3e-3}
@@ -28,6 +30,7 @@ P99_TARGET_S = 13.3e-3
 """Every localizer's p99 update time target: the LMS 200's 75 Hz [s]."""
 
 COMPARED = ("ate_rmse_m", "drift_percent")
+"""Metrics compared pairwise in ``summary.json``; the first is also printed."""
 
 
 def _mean_std(key: str, scale: float = 1.0, digits: int = 3):
@@ -62,6 +65,7 @@ RUN_COLUMNS = [
     Column("ok=False [%]", "ok_false_share", _number(100.0, 1)),
     Column("median [ms]", "update_median_s", _number(1e3, 3)),
     Column("p99 [ms]", "update_p99_s", _number(1e3, 3)),
+    Column("success [%]", "success", _number(100.0, 0)),
 ]
 
 TIMING_COLUMNS = [
@@ -174,8 +178,10 @@ def write_report(runs: Sequence[Mapping[str, Any]], out: str | Path,
     parts.append(format_table(timing, TIMING_COLUMNS,
                               title="update time, all updates pooled, beside design section 8"))
     comparisons = comparison_rows(runs)
-    parts.append(format_table(comparisons, COMPARISON_COLUMNS,
-                              title="paired comparisons on the same scenario and seed"))
+    printed = [row for row in comparisons if row["metric"] == COMPARED[0]]
+    parts.append(format_table(printed, COMPARISON_COLUMNS,
+                              title=f"paired comparisons of {COMPARED[0]} on the same scenario and "
+                                    f"seed (all in summary.json)"))
     made = _plots(runs, out)
     summary = {
         "per_scenario": per_scenario,

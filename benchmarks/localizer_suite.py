@@ -11,8 +11,9 @@ Scored per run (design section 7): drift in % of the distance travelled, ATE RMS
 max, RPE per metre, share of ``ok=False`` updates, update time median and p99; tables
 per scenario and overall, paired comparisons between localizers on the same seeds
 (Wilcoxon signed-rank), one JSON record per run under ``OUT/records``, ``summary.json``
-and PNG plots under ``OUT/plots``. Poses are the laser's (the frame the scans are taken
-in). A rerun resumes where an interrupted one stopped.
+and PNG plots under ``OUT/plots``. Poses are scored as robot poses in the world frame;
+every localizer starts at the true start pose. A rerun resumes where an interrupted one
+stopped; ``--check DIR`` re-runs a sample of DIR's records and confirms them bit for bit.
 """
 
 from __future__ import annotations
@@ -30,7 +31,12 @@ import localizers
 from benchmarks.metrics import timing_stats, trajectory_metrics
 from benchmarks.options import CommonOptions, add_common_arguments, common_options
 from benchmarks.sweep import run_check, run_sweep
-from benchmarks.trajectories import Trajectory, recording_task, scenario_hash
+from benchmarks.trajectories import (
+    Trajectory,
+    recording_task,
+    require_same_scenario,
+    scenario_hash,
+)
 from corridor_env import scenarios
 from corridor_env.geometry import Pose2D
 from corridor_env.lms200_model import LMS200Config
@@ -40,8 +46,9 @@ __all__ = [
     "SuiteConfig",
     "add_arguments",
     "closed_loop_config",
-    "default_localizers",
     "closed_loop_task",
+    "default_localizers",
+    "default_suite",
     "replay_task",
     "run",
     "run_suite",
@@ -49,6 +56,9 @@ __all__ = [
 
 MODES = ("replay", "closed_loop")
 QUICK_SCENARIOS = ("straight", "l_turn")
+QUICK_MAX_STEPS = 450
+"""Enough for the L-turn's corner (about 17 m in) and some metres past it."""
+QUICK_SEEDS = 2
 THESIS_FIRST = ("split_merge", "ransac_ga", "wall_distance", "odometry", "icp")
 """Table order: the thesis's three methods, then the baselines, then any plug-ins."""
 
@@ -190,8 +200,7 @@ def closed_loop_task(config: dict[str, Any], root: str) -> dict[str, Any]:
     """One closed-loop episode with ``config``'s localizer driving; scored like a replay."""
     from corridor_env.loop import run_episode  # imported lazily: it needs the planners
 
-    if scenario_hash(config["scenario"]) != config["scenario_hash"]:
-        raise ValueError(f"scenario {config['scenario']!r} changed since this config was made")
+    require_same_scenario(config)
     res = run_episode(scenario=config["scenario"], localizer=config["localizer"],
                       planner=config["planner"], use_map=config["use_map"], seed=config["seed"],
                       localizer_params=config["params"], max_steps=config["max_steps"])
@@ -220,25 +229,44 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="built-in names or TOML paths (default: every built-in; "
                              f"--quick: {', '.join(QUICK_SCENARIOS)})")
     parser.add_argument("--seeds", type=int, default=None, metavar="N",
-                        help="seeds per scenario (default 10; --quick: 2)")
+                        help=f"seeds per scenario (default 10; --quick: {QUICK_SEEDS})")
     parser.add_argument("--localizers", nargs="+", default=None, metavar="NAME",
                         help="localizers to compare (default: every available one)")
     parser.add_argument("--replay", action="store_true",
                         help="only replay the recorded trajectories (no closed loop)")
     parser.add_argument("--max-steps", type=int, default=None, metavar="N",
-                        help="control steps (0.1 s) per episode (default 1000; --quick: 300)")
+                        help="control steps (0.1 s) per episode (default 1000; --quick: "
+                             f"{QUICK_MAX_STEPS})")
+
+
+def default_suite(quick: bool, **overrides: Any) -> SuiteConfig:
+    """The full suite (every built-in scenario, 10 seeds, 1000 steps, both modes) or the
+    quick one (`QUICK_SCENARIOS`, `QUICK_SEEDS` seeds, `QUICK_MAX_STEPS` steps); any
+    `SuiteConfig` field given in ``overrides`` (not None) replaces the default."""
+    available = scenarios.available()
+    defaults: dict[str, Any] = {
+        "scenarios": tuple(s for s in QUICK_SCENARIOS if s in available) if quick
+        else tuple(available),
+        "seeds": QUICK_SEEDS if quick else 10,
+        "localizers": default_localizers(),
+        "modes": MODES,
+        "max_steps": QUICK_MAX_STEPS if quick else 1000,
+    }
+    if not defaults["scenarios"]:
+        defaults["scenarios"] = tuple(available[:1])
+    defaults.update({k: v for k, v in overrides.items() if v is not None})
+    return SuiteConfig(**defaults)
 
 
 def suite_from_args(args: argparse.Namespace, quick: bool) -> SuiteConfig:
     """The `SuiteConfig` the command line asks for (``--quick`` changes the defaults)."""
-    available = scenarios.available()
-    default_scenarios = [s for s in QUICK_SCENARIOS if s in available] if quick else available
-    return SuiteConfig(
-        scenarios=tuple(args.scenarios or default_scenarios or available[:1]),
-        seeds=args.seeds if args.seeds is not None else (2 if quick else 10),
-        localizers=tuple(args.localizers or default_localizers()),
-        modes=("replay",) if args.replay else MODES,
-        max_steps=args.max_steps if args.max_steps is not None else (300 if quick else 1000),
+    return default_suite(
+        quick,
+        scenarios=tuple(args.scenarios) if args.scenarios else None,
+        seeds=args.seeds,
+        localizers=tuple(args.localizers) if args.localizers else None,
+        modes=("replay",) if args.replay else None,
+        max_steps=args.max_steps,
     )
 
 

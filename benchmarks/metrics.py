@@ -106,18 +106,20 @@ def drift_percent(estimate: ArrayLike, truth: ArrayLike) -> float:
 
 
 def ok_false_share(ok: ArrayLike) -> float:
-    """Share of updates whose estimate said ``ok=False`` (0 ... 1)."""
+    """Share of updates whose estimate said ``ok=False`` (0 ... 1); ``nan`` for no updates."""
     flags = np.asarray(ok)
-    if flags.ndim != 1 or flags.size == 0 or flags.dtype != np.bool_:
-        raise ValueError(f"ok must be a non-empty 1-D bool array, got {flags.dtype} {flags.shape}")
-    return float(np.mean(~flags))
+    if flags.ndim != 1 or (flags.size and flags.dtype != np.bool_):
+        raise ValueError(f"ok must be a 1-D bool array, got {flags.dtype} {flags.shape}")
+    return float(np.mean(~flags)) if flags.size else float("nan")
 
 
 def timing_stats(update_s: ArrayLike) -> dict[str, float]:
-    """Median and 99th percentile of the update times [s]."""
+    """Median and 99th percentile of the update times [s]; ``nan`` for no updates."""
     t = np.asarray(update_s, dtype=np.float64)
-    if t.ndim != 1 or t.size == 0 or not np.all(np.isfinite(t)) or np.any(t < 0):
-        raise ValueError("update times must be a non-empty 1-D array of finite values >= 0")
+    if t.ndim != 1 or not np.all(np.isfinite(t)) or np.any(t < 0):
+        raise ValueError("update times must be a 1-D array of finite values >= 0")
+    if not t.size:
+        return {"update_median_s": float("nan"), "update_p99_s": float("nan")}
     return {"update_median_s": float(np.median(t)), "update_p99_s": float(np.percentile(t, 99))}
 
 

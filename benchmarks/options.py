@@ -51,8 +51,8 @@ class CommonOptions:
             raise ValueError("--address needs --backend ray")
         if self.check_sample < 0:
             raise ValueError(f"--check-sample must be >= 0, got {self.check_sample}")
-        if self.check is not None and not (self.check / "records").is_dir():
-            raise ValueError(f"--check {self.check}: no records folder {self.check / 'records'}")
+        if self.check is not None and not self.check.is_dir():
+            raise ValueError(f"--check {self.check}: no such folder")
 
 
 def add_common_arguments(parser: argparse.ArgumentParser, name: str) -> None:

@@ -11,7 +11,7 @@ Data: the Intel Research Lab log (recorded by Dirk Haehnel) and its relations, f
 Freiburg SLAM-evaluation collection (CC BY); cite Kuemmerle et al. 2009 when using them.
 
 A localizer is named as in ``localizers.available()``, optionally with parameters:
-``icp:submap_scans=20,keyframe_distance_m=0.1``.
+``icp:submap_scans=20,keyframe_distance_m=0.1`` (values are Python literals).
 """
 
 from __future__ import annotations
@@ -35,13 +35,17 @@ from corridor_env.geometry import Pose2D, relative_arrays
 from hardware.logs import CarmenLog, LaserMessages, read_carmen, read_relations, scan_of
 
 __all__ = ["add_arguments", "run", "replay_task", "replay_localizer", "parse_spec",
-           "DEFAULT_DATA", "PAPER_ROWS", "STRONG_ICP"]
+           "DEFAULT_DATA", "PAPER_ROWS", "ICP_VARIANTS"]
 
 DEFAULT_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real" / "intel"
 """The Intel log folder, ``../shared/data/real/intel`` from the repository root."""
 
-STRONG_ICP = "icp:submap_scans=20,keyframe_distance_m=0.1,keyframe_angle_rad=0.05"
-"""Scan-to-submap ICP: the strongest configuration of the ICP baseline on Intel."""
+ICP_VARIANTS = (
+    "icp:submap_scans=20,keyframe_distance_m=0.1,keyframe_angle_rad=0.05",
+    "icp:reference='map',keyframe_distance_m=0.1,keyframe_angle_rad=0.05,map_spacing_m=0.15",
+)
+"""The stronger ICP configurations replayed beside the registered localizers by default:
+scan-to-submap (the last 20 keyframes) and scan-to-map (a persistent point map)."""
 
 QUICK_SCANS = 1500
 """Scans replayed with ``--quick`` (the first ~5 minutes of the Intel log)."""
@@ -77,7 +81,8 @@ def replay_localizer(localizer: localizers.Localizer, laser: LaserMessages,
                      odom: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Feed every scan of ``laser`` with the increments of ``odom`` (N, 3) to
     ``localizer``; return the poses (N, 3) (starting at the first odometry pose), the
-    ok flags (N-1,) and the update times (N-1,) [s]."""
+    ok flags (N-1,) and the update times (N-1,) [s]. A localizer that refines its past
+    (a SLAM method with ``refined_trajectory()``) is scored on its final trajectory."""
     n = len(laser)
     poses = np.empty((n, 3))
     poses[0] = odom[0]
@@ -90,6 +95,9 @@ def replay_localizer(localizer: localizers.Localizer, laser: LaserMessages,
         poses[i] = est.pose.as_array()
         ok[i - 1] = est.ok
         elapsed[i - 1] = est.elapsed_s
+    refined = getattr(localizer, "refined_trajectory", None)
+    if refined is not None:
+        poses = np.asarray(refined(), dtype=np.float64)
     return poses, ok, elapsed
 
 
@@ -116,7 +124,12 @@ def replay_task(config: dict[str, Any], root: str) -> dict[str, Any]:
         poses, ok, elapsed = odom, np.ones(len(log.laser) - 1, dtype=bool), np.zeros(0)
     else:
         name, params = parse_spec(config["localizer"])
-        poses, ok, elapsed = replay_localizer(localizers.make(name, **params), log.laser, odom)
+        try:
+            poses, ok, elapsed = replay_localizer(localizers.make(name, **params), log.laser,
+                                                  odom)
+        except Exception as exc:  # a broken localizer is reported, not fatal to the table
+            return {"error": f"{type(exc).__name__}: {exc}", "scans": len(log.laser),
+                    "relations": len(relations)}
     total = time.perf_counter() - start
     score = score_relations(log.laser.stamp, poses, relations)
     step = max(1, len(poses) // 2000)
@@ -142,7 +155,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="ground-truth relations file (default: %(default)s)")
     parser.add_argument("--localizers", nargs="+", default=None, metavar="SPEC",
                         help="localizers to replay, 'name' or 'name:key=value,...' (default: "
-                             f"every registered one plus {STRONG_ICP!r})")
+                             "every registered one plus " + " and ".join(ICP_VARIANTS) + ")")
     parser.add_argument("--scans", type=int, default=None, metavar="N",
                         help=f"replay only the first N scans (--quick: {QUICK_SCANS})")
 
@@ -153,10 +166,10 @@ def _fmt_pm(mean: float, std: float, scale: float = 1.0, digits: int = 3) -> str
     return f"{mean * scale:.{digits}f} +/- {std * scale:.{digits}f}"
 
 
-def _row(label: str, record: dict[str, Any] | None) -> dict[str, Any]:
-    if record is None:
-        return {"localizer": label}
+def _row(label: str, record: dict[str, Any]) -> dict[str, Any]:
     r, t = record["result"], record.get("timing") or {}
+    if "error" in r:
+        return {"localizer": label, "trans": f"failed: {r['error']}"}
     s = r["score"]
     median = t.get("update_median_s")
     p99 = t.get("update_p99_s")
@@ -186,12 +199,22 @@ COLUMNS = (
 )
 
 
+def _summary(record: dict[str, Any]) -> dict[str, Any]:
+    r = record["result"]
+    if "error" in r:
+        return {"key": record["key"], "error": r["error"]}
+    return {"key": record["key"], **r["score"], "ok_false_share": r["ok_false_share"],
+            "timing": record.get("timing")}
+
+
 def _plot(path: Path, records: list[dict[str, Any]]) -> None:
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(8, 8), layout="constrained")
     ax = fig.add_subplot()
     for rec in records:
+        if "trajectory" not in rec["result"]:
+            continue
         xy = np.asarray(rec["result"]["trajectory"])
         ax.plot(xy[:, 0], xy[:, 1], linewidth=0.8, label=rec["config"]["localizer"])
     ax.set_aspect("equal", adjustable="datalim")
@@ -210,10 +233,19 @@ def run(args: argparse.Namespace) -> int:
     for what, path in (("--log", args.log), ("--relations", args.relations)):
         if not Path(path).is_file():
             raise ValueError(f"{what} {path}: no such file")
-    specs = args.localizers or [*localizers.available(), STRONG_ICP]
+    specs = args.localizers or [*localizers.available(), *ICP_VARIANTS]
+    usable = []
     for spec in specs:
         name, params = parse_spec(spec)
-        localizers.make(name, **params)  # fail fast on unknown names and bad parameters
+        try:
+            localizers.make(name, **params)  # fail fast on unknown names and bad parameters
+        except ImportError as exc:  # a built-in whose module is not installed
+            if args.localizers:
+                raise ValueError(f"localizer {spec!r} cannot be loaded: {exc}") from exc
+            print(f"skipping {spec}: {exc}")
+            continue
+        usable.append(spec)
+    specs = usable
     scans = args.scans if args.scans is not None else (QUICK_SCANS if opts.quick else None)
     if scans is not None and scans < 2:
         raise ValueError(f"--scans must be >= 2, got {scans}")
@@ -233,11 +265,7 @@ def run(args: argparse.Namespace) -> int:
                "relation_count": first["relations"],
                "paper_rows": [{"method": m, "trans_mean_m": a, "trans_std_m": s}
                               for m, a, s in PAPER_ROWS],
-               "localizers": {r["config"]["localizer"]: {"key": r["key"], **r["result"]["score"],
-                                                         "ok_false_share":
-                                                             r["result"]["ok_false_share"],
-                                                         "timing": r.get("timing")}
-                              for r in records}}
+               "localizers": {r["config"]["localizer"]: _summary(r) for r in records}}
     write_json_atomic(opts.out / "real_summary.json", summary)
     try:
         _plot(opts.out / "real_trajectories.png", records)

@@ -143,7 +143,7 @@ def check_records(
     store = RecordStore(root)
     keys = _sample(store.keys(), sample)
     if not keys:
-        raise ValueError(f"{store.directory}: no records to check")
+        raise ValueError(f"--check {root}: no records in {store.directory}")
     outcomes: dict[str, CheckOutcome] = {}
     by_task: dict[str, list[dict[str, Any]]] = {}
     for key in keys:

@@ -34,6 +34,7 @@ __all__ = [
     "Trajectory",
     "record_trajectory",
     "recording_task",
+    "require_same_scenario",
     "scenario_hash",
     "trajectory_file",
 ]
@@ -48,6 +49,13 @@ def scenario_hash(scenario: str) -> str:
         scenarios.load(scenario)  # names an unknown scenario clearly
         path = scenarios.SCENARIO_DIR / f"{scenario}.toml"
     return sha256_file(path)
+
+
+def require_same_scenario(config: dict[str, Any]) -> None:
+    """``ValueError`` unless ``config["scenario"]`` still hashes to ``config["scenario_hash"]``."""
+    if scenario_hash(config["scenario"]) != config["scenario_hash"]:
+        raise ValueError(f"scenario {config['scenario']!r} changed since this run was configured "
+                         f"(scenario_hash differs): rerun into a fresh --out")
 
 
 def trajectory_file(scenario: str, seed: int) -> str:
@@ -201,8 +209,7 @@ def recording_task(config: dict[str, Any], root: str) -> dict[str, Any]:
     count and the distance travelled [m]; the sweep saves the trajectory itself as
     `trajectory_file`.
     """
-    if scenario_hash(config["scenario"]) != config["scenario_hash"]:
-        raise ValueError(f"scenario {config['scenario']!r} changed since this config was made")
+    require_same_scenario(config)
     traj = record_trajectory(config["scenario"], config["seed"], config["max_steps"])
     return {
         "sha256": traj.content_hash(),

@@ -10,7 +10,6 @@ from typing import Any
 
 import gymnasium
 import numpy as np
-import shapely
 from gymnasium import spaces
 
 from corridor_env.config import build, require_non_negative, require_positive
@@ -18,7 +17,7 @@ from corridor_env.geometry import Pose2D, Scan
 from corridor_env.laser_source import LaserSource, ScanGeometry, resolve_laser
 from corridor_env.lms200_model import LMS200Config, SimulatedLMS200
 from corridor_env.odometry import Odometry, OdometryConfig, WheelErrors
-from corridor_env.robot import Robot, RobotConfig
+from corridor_env.robot import Robot, RobotConfig, fits
 from corridor_env.scenarios import Layout, Scenario, load
 from corridor_env.world import World
 
@@ -190,19 +189,13 @@ class CorridorEnv(gymnasium.Env):
         """Draw a layout whose start leaves the robot's box wholly in free space."""
         for _ in range(_START_TRIES):
             layout = self.scenario.sample(self.np_random, start=start, goal=goal)
-            if self._fits(layout, layout.start):
+            if fits(self.robot_config, layout.free_space, layout.start):
                 return layout
             if start is not None:
                 raise ValueError(f"reset option 'start' {start} puts the robot's box into a wall "
                                  f"in scenario {self.scenario.name!r}")
         raise ValueError(f"scenario {self.scenario.name!r}: no start pose in {_START_TRIES} draws "
                          "leaves the robot clear of the walls; reduce the start jitter")
-
-    def _fits(self, layout: Layout, pose: Pose2D) -> bool:
-        c = self.robot_config
-        corners = pose.transform_points(np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) *
-                                        (c.length / 2, c.width / 2))
-        return bool(layout.free_space.contains(shapely.Polygon(corners)))
 
     def _check_action(self, action: Any) -> tuple[float, float]:
         try:
@@ -246,12 +239,18 @@ class CorridorEnv(gymnasium.Env):
         pose = self.robot.pose
         stamp = world.time
         rng = self.np_random
-        scans = [las.measure(world, pose, stamp, rng) for las in self.lasers]
+        obs = {}
+        scans = []
+        for k, las in enumerate(self.lasers):
+            if isinstance(las, SimulatedLMS200):
+                scan, o = las.measure_with_observation(world, pose, stamp, rng)
+            else:
+                scan = las.measure(world, pose, stamp, rng)
+                o = scan.to_observation()
+            scans.append(scan)
+            obs["scan" if k == 0 else f"scan_{k}"] = o
         odo = self.odometry
         self._distance = d = math.hypot(self._goal[0] - pose.x, self._goal[1] - pose.y)
-        obs = {"scan": scans[0].to_observation()}
-        for k in range(1, len(scans)):
-            obs[f"scan_{k}"] = scans[k].to_observation()
         obs["odometry"] = np.array([min(max(odo.x, -POSITION_BOUND), POSITION_BOUND),
                                     min(max(odo.y, -POSITION_BOUND), POSITION_BOUND),
                                     odo.theta], dtype=np.float32)

@@ -25,6 +25,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from corridor_env.config import require_in, require_non_negative, require_range
@@ -163,11 +164,14 @@ class SimulatedLMS200:
         self._mount = Pose2D(*c.mount)
         self.bias = np.zeros(c.n_beams)
         self._cos_grazing = math.cos(math.radians(c.grazing_angle_deg))
-        n = c.n_beams
-        self._ox = np.empty(n)
-        self._oy = np.empty(n)
-        self._world_angles = np.empty(n)
-        self._index = np.empty(n, dtype=np.int64)
+        self._beam_c = np.cos(self._angles)
+        self._beam_s = np.sin(self._angles)
+        self._mount_c, self._mount_s = math.cos(self._mount.theta), math.sin(self._mount.theta)
+        self._pose_buf = np.empty((4, 1))  # sensor x, y, cos, sin
+        self._sensor_heading: float | NDArray[np.float64] = 0.0  # of the latest cast [rad]
+        self._index = np.empty(c.n_beams, dtype=np.int64)
+        self._noise = np.empty(c.n_beams)
+        self._invalid = np.empty(c.n_beams, dtype=np.bool_)
         self._cast_max = c.range_max + 1.0  # noise may pull a slightly farther hit in range
 
     @property
@@ -199,60 +203,74 @@ class SimulatedLMS200:
         c = self.config
         m = self._mount
         ct, st = math.cos(pose.theta), math.sin(pose.theta)
-        sx = pose.x + ct * m.x - st * m.y
-        sy = pose.y + st * m.x + ct * m.y
-        sth = pose.theta + m.theta
-        n = c.n_beams
+        r = np.empty(c.n_beams)
         if c.motion_distortion and hasattr(world, "robot_velocity"):
             vx, vy, w = world.robot_velocity()
             t = self._times
             th = pose.theta + w * t
-            rx, ry = pose.x + vx * t, pose.y + vy * t
-            cth, sth_ = np.cos(th), np.sin(th)
-            self._ox[:] = rx + cth * m.x - sth_ * m.y
-            self._oy[:] = ry + sth_ * m.x + cth * m.y
-            np.add(self._angles, th + m.theta, out=self._world_angles)
+            cth, sth = np.cos(th), np.sin(th)
+            px = pose.x + vx * t + cth * m.x - sth * m.y
+            py = pose.y + vy * t + sth * m.x + cth * m.y
+            self._sensor_heading = th + m.theta
+            world.cast_beams(px, py, np.cos(self._sensor_heading), np.sin(self._sensor_heading),
+                             self._beam_c, self._beam_s, True, self._cast_max, r, self._index)
         else:
-            self._ox.fill(sx)
-            self._oy.fill(sy)
-            np.add(self._angles, sth, out=self._world_angles)
-        r = np.empty(n)
-        world.cast_into(self._ox, self._oy, self._world_angles, self._cast_max, r, self._index)
+            p = self._pose_buf
+            p[0, 0] = pose.x + ct * m.x - st * m.y
+            p[1, 0] = pose.y + st * m.x + ct * m.y
+            p[2, 0] = ct * self._mount_c - st * self._mount_s
+            p[3, 0] = st * self._mount_c + ct * self._mount_s
+            self._sensor_heading = pose.theta + m.theta
+            world.cast_beams(p[0], p[1], p[2], p[3], self._beam_c, self._beam_s, False,
+                             self._cast_max, r, self._index)
         return r, self._index
 
-    def apply_model(self, ranges: NDArray[np.float64], index: NDArray[np.int64], world,
-                    rng: np.random.Generator) -> NDArray[np.float64]:
-        """Turn exact distances into LMS readings (REP-117 values), in place where it can."""
+    def readings(self, ranges: NDArray[np.float64], index: NDArray[np.int64],
+                 heading: float | NDArray[np.float64], world, rng: np.random.Generator
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float32]]:
+        """Turn exact distances (..., B) into LMS readings: REP-117 ranges (float64) and
+        the env's bounded observation (float32, invalid -> ``range_max``).
+
+        ``index`` are the hit segment indices and ``heading`` the sensor heading [rad]
+        (broadcastable to the beams; used for the incidence of weak echoes). ``ranges``
+        may be modified (mixed pixels).
+        """
         c = self.config
-        hit = np.isfinite(ranges)
         if c.mixed_pixel_probability > 0.0:
-            _mix_edges(ranges, hit, c.mixed_pixel_edge, c.mixed_pixel_probability, rng)
-        r = ranges + self.bias
+            _mix_edges(ranges, np.isfinite(ranges), c.mixed_pixel_edge, c.mixed_pixel_probability,
+                       rng)
+        single = ranges.shape == self._noise.shape  # one scan: reuse the scratch buffers
+        noise = self._noise if single else np.empty(ranges.shape)
         if c.sigma > 0.0:
-            r += c.sigma * rng.standard_normal(r.shape)
-        step = c.range_step
-        r = np.round(r / step) * step
-        np.maximum(r, 0.0, out=r)
-        r[r > c.range_max] = np.inf  # beyond range (code 1FF7h) and no echo (1FFFh)
+            rng.standard_normal(out=noise)
+        else:
+            noise.fill(0.0)
+        invalid = self._invalid if single else np.empty(ranges.shape, dtype=np.bool_)
+        invalid.fill(False)
         if c.weak_echo_probability > 0.0 or c.grazing_weak_echo_probability > 0.0:
             d = world.segment_direction(index.reshape(-1)).reshape(*index.shape, 2)
-            a = self._world_angles
+            a = self._angles + heading  # world direction of each beam
             # |sin| of the beam-to-surface angle = cos of the incidence angle
             cos_inc = np.abs(np.cos(a) * d[..., 1] - np.sin(a) * d[..., 0])
             p = np.where(cos_inc < self._cos_grazing, c.grazing_weak_echo_probability,
                          c.weak_echo_probability)
-            r[(rng.random(r.shape) < p) & hit] = np.nan  # weak echo (1FFBh)
+            invalid |= (rng.random(ranges.shape) < p) & np.isfinite(ranges)  # weak echo (1FFBh)
         if c.dazzle_probability > 0.0:
-            r[rng.random(r.shape) < c.dazzle_probability] = np.nan  # dazzle (1FFEh)
-        return r
+            invalid |= rng.random(ranges.shape) < c.dazzle_probability  # dazzle (1FFEh)
+        r = np.empty(ranges.shape)  # fresh: callers keep it
+        obs = np.empty(ranges.shape, dtype=np.float32)
+        _quantize(ranges.reshape(-1), self.bias, noise.reshape(-1), c.sigma, c.range_step,
+                  c.range_max, invalid.reshape(-1), r.reshape(-1), obs.reshape(-1))
+        return r, obs
 
-    def measure(self, world, pose: Pose2D, stamp: float, rng: np.random.Generator) -> Scan:
-        """One scan at robot pose ``pose`` [world frame], first beam at ``stamp`` [s]."""
+    def measure_with_observation(self, world, pose: Pose2D, stamp: float,
+                                 rng: np.random.Generator) -> tuple[Scan, NDArray[np.float32]]:
+        """`measure` plus the scan's bounded float32 observation (what the env returns)."""
         ranges, index = self.true_ranges(world, pose)
-        r = self.apply_model(ranges, index, world, rng)
+        r, obs = self.readings(ranges, index, self._sensor_heading, world, rng)
         g = self._geometry
         c = self.config
-        return Scan(
+        scan = Scan(
             ranges=r,
             angle_min=g.angle_min,
             angle_increment=g.angle_increment,
@@ -262,6 +280,39 @@ class SimulatedLMS200:
             time_increment=REVOLUTION_S / 360.0 * c.resolution_deg,
             scan_time=REVOLUTION_S * c.revolutions,
         )
+        return scan, obs
+
+    def measure(self, world, pose: Pose2D, stamp: float, rng: np.random.Generator) -> Scan:
+        """One scan at robot pose ``pose`` [world frame], first beam at ``stamp`` [s]."""
+        return self.measure_with_observation(world, pose, stamp, rng)[0]
+
+
+@njit(cache=True, error_model="numpy")
+def _quantize(true_r, bias, noise, sigma, step, range_max, invalid, out_r, out_obs):
+    """Readings from exact ranges: add the per-beam offset (``bias`` repeats every B
+    beams) and the noise, round to the range step, clamp at 0; no hit or beyond
+    ``range_max`` -> +inf, ``invalid`` -> nan; the observation reads ``range_max`` for
+    both."""
+    n_beams = bias.shape[0]
+    for i in range(true_r.shape[0]):
+        t = true_r[i]
+        if invalid[i]:
+            out_r[i] = math.nan
+            out_obs[i] = range_max
+            continue
+        if not math.isfinite(t):
+            out_r[i] = math.inf
+            out_obs[i] = range_max
+            continue
+        v = math.floor((t + bias[i % n_beams] + sigma * noise[i]) / step + 0.5) * step
+        if v < 0.0:
+            v = 0.0
+        if v > range_max:
+            out_r[i] = math.inf
+            out_obs[i] = range_max
+        else:
+            out_r[i] = v
+            out_obs[i] = v
 
 
 def _mix_edges(ranges: NDArray[np.float64], hit: NDArray[np.bool_], edge: float, p: float,

@@ -38,7 +38,8 @@ from numpy.typing import NDArray
 from corridor_env.config import build, require_non_negative
 from corridor_env.geometry import Pose2D, Scan
 
-__all__ = ["LoopConfig", "Trace", "EpisodeResult", "run_episode", "main", "STAGES"]
+__all__ = ["LoopConfig", "Trace", "EpisodeResult", "run_episode", "plot_episode",
+           "animate_episode", "main", "STAGES"]
 
 STAGES = ("localize", "plan", "control", "step")
 
@@ -52,7 +53,9 @@ class LoopConfig:
     ``controller_params``: overrides of `planners.ControllerParams` (track width, wheel
     limits and dt default to the env's robot). ``seed``: the env's seed. ``start``
     (x, y, theta) / ``goal`` (x, y): world-frame overrides of the scenario's draws.
-    ``use_map``: give the scenario's walls to the planner as ``walls`` (for planners that
+    The planner's ``laser_mount``, ``robot_radius`` (half the footprint's diagonal) and
+    ``goal_tolerance`` default to the env's laser, robot and goal tolerance, and so does a
+    localizer's ``laser_mount``. ``use_map``: give the scenario's walls to the planner as ``walls`` (for planners that
     take a map). ``max_steps``: a step limit below the env's own time limit (None: the
     env's). ``stop_on_stuck``: end the episode when the planner reports stuck.
     ``success_radius`` [m]: the true final distance to the goal that counts as success
@@ -138,7 +141,7 @@ class Trace:
                     range_max=rmax, stamp=float(self.time[k]))
 
     def as_dict(self) -> dict[str, Any]:
-        """JSON-ready lists."""
+        """JSON-ready lists; non-finite ranges (REP-117 codes) become ``null``."""
         out: dict[str, Any] = {}
         for name in ("time", "true_pose", "estimate", "odometry", "localizer_ok", "command",
                      "stuck", "wheels", "collision", "clearance", "stage_time"):
@@ -158,7 +161,8 @@ class EpisodeResult:
     [m] travelled (true), ``collisions``: steps in contact, ``min_clearance_m`` [m],
     ``loc_error_rmse_m`` / ``loc_error_max_m`` / ``loc_error_final_m`` [m] position
     error of the estimate, ``heading_error_rmse_rad``, ``stage_time_s`` median wall time
-    per stage [s], ``planner_step_p99_s``. ``start`` / ``goal`` in the world frame.
+    per stage [s], ``planner_step_p99_s``. ``start`` / ``goal`` in the world frame;
+    ``laser_mount`` the scanner's pose on the robot (the frame of the trace's ranges).
     """
 
     config: LoopConfig
@@ -182,6 +186,7 @@ class EpisodeResult:
     planner_step_p99_s: float
     start: tuple[float, float, float]
     goal: tuple[float, float]
+    laser_mount: tuple[float, float, float]
     trace: Trace
 
     def summary(self) -> dict[str, Any]:
@@ -309,8 +314,11 @@ def _run(cfg: LoopConfig, env: Any, info: dict[str, Any], localizers: Any, plann
     u = env.unwrapped
     world = u.world
     start, goal = info["pose"], tuple(float(g) for g in world.goal)
+    rc = u.robot_config
     planner_params = dict(cfg.planner_params)
     planner_params.setdefault("laser_mount", getattr(u.laser, "mount", Pose2D()))
+    planner_params.setdefault("robot_radius", math.hypot(rc.length, rc.width) / 2)  # turns clear
+    planner_params.setdefault("goal_tolerance", u.reward_config.goal_tolerance)
     if cfg.use_map:
         planner_params.setdefault("walls", world.segments.reshape(-1, 2, 2))
     planner = planners.make(cfg.planner, **planner_params)
@@ -322,7 +330,7 @@ def _run(cfg: LoopConfig, env: Any, info: dict[str, Any], localizers: Any, plann
         localizer_params.setdefault("laser_mount", getattr(u.laser, "mount", Pose2D()))
     localizer = localizers.make(cfg.localizer, **localizer_params)
     controller = planners.Controller(**{**_default_controller_params(u), **cfg.controller_params})
-    corners = _footprint(u.robot_config.length, u.robot_config.width)
+    corners = _footprint(rc.length, rc.width)
     success_radius = (cfg.success_radius if cfg.success_radius is not None
                       else u.reward_config.goal_tolerance + 0.2)
 
@@ -371,7 +379,9 @@ def _run(cfg: LoopConfig, env: Any, info: dict[str, Any], localizers: Any, plann
         if terminated or truncated:
             break
     trace = _trace(rows, scan)
-    return _result(cfg, trace, outcome, stuck_reason, reached_at, start, goal, success_radius)
+    mount = getattr(u.laser, "mount", Pose2D())
+    return _result(cfg, trace, outcome, stuck_reason, reached_at, start, goal, success_radius,
+                   (mount.x, mount.y, mount.theta))
 
 
 def _trace(rows: list[tuple], scan: Scan) -> Trace:
@@ -389,7 +399,7 @@ def _trace(rows: list[tuple], scan: Scan) -> Trace:
 
 def _result(cfg: LoopConfig, tr: Trace, outcome: str, stuck_reason: str,
             reached_at: float | None, start: Pose2D, goal: tuple[float, float],
-            success_radius: float) -> EpisodeResult:
+            success_radius: float, laser_mount: tuple[float, float, float]) -> EpisodeResult:
     xy = tr.true_pose[:, :2]
     error = np.hypot(*(tr.estimate[:, :2] - xy).T)
     heading = np.abs(np.angle(np.exp(1j * (tr.estimate[:, 2] - tr.true_pose[:, 2]))))
@@ -418,5 +428,145 @@ def _result(cfg: LoopConfig, tr: Trace, outcome: str, stuck_reason: str,
         planner_step_p99_s=float(np.percentile(stages[:, 1], 99)),
         start=(start.x, start.y, start.theta),
         goal=goal,
+        laser_mount=laser_mount,
         trace=tr,
     )
+
+
+def _episode_axes(result: EpisodeResult) -> tuple[Any, Any]:
+    """A figure with the scenario's walls, the true and estimated paths, start and goal."""
+    from matplotlib.figure import Figure
+
+    from corridor_env import scenarios
+
+    scenario = scenarios.load(result.config.scenario)
+    fig = Figure(figsize=(10, 6), layout="constrained")
+    ax = fig.add_subplot()
+    for line in scenario.walls.geoms:
+        xs, ys = line.xy
+        ax.plot(xs, ys, color="black", lw=1.5)
+    tr = result.trace
+    ax.plot(tr.true_pose[:, 0], tr.true_pose[:, 1], color="tab:blue", label="true path")
+    ax.plot(tr.estimate[:, 0], tr.estimate[:, 1], color="tab:orange", ls="--", label="estimate")
+    ax.plot(*result.start[:2], "o", color="tab:green", label="start")
+    ax.plot(*result.goal, "*", color="tab:red", ms=14, label="goal")
+    cfg = result.config
+    ax.set_title(f"{cfg.scenario} / {cfg.localizer} / {cfg.planner} / seed {cfg.seed}: "
+                 f"{result.outcome} (success {result.success})")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend(loc="best")
+    return fig, ax
+
+
+def _new_path(path: str | os.PathLike[str]) -> Path:
+    p = Path(path)
+    if p.exists():
+        raise ValueError(f"{p} exists; refusing to overwrite it")
+    return p
+
+
+def plot_episode(result: EpisodeResult, path: str | os.PathLike[str]) -> Path:
+    """Save a PNG of the episode: the walls, the true and estimated paths, start and goal."""
+    p = _new_path(path)
+    fig, _ = _episode_axes(result)
+    fig.savefig(p, dpi=120)
+    return p
+
+
+def animate_episode(result: EpisodeResult, path: str | os.PathLike[str], every: int = 5,
+                    fps: int = 10) -> Path:
+    """Save an animated GIF (matplotlib + Pillow): the robot's true pose, its estimate and
+    the laser returns (drawn from the true pose), one frame per ``every`` steps."""
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    p = _new_path(path)
+    if every < 1:
+        raise ValueError(f"animate_episode every must be >= 1, got {every}")
+    fig, ax = _episode_axes(result)
+    tr = result.trace
+    true_dot, = ax.plot([], [], "o", color="tab:blue", ms=8)
+    est_dot, = ax.plot([], [], "x", color="tab:orange", ms=8)
+    returns, = ax.plot([], [], ".", color="tab:red", ms=2)
+    mount = Pose2D(*result.laser_mount)
+    frames = list(range(0, len(tr.time), every))
+
+    def draw(k: int) -> tuple[Any, ...]:
+        pose = Pose2D.from_array(tr.true_pose[k])
+        pts = pose.compose(mount).transform_points(tr.scan(k).points())
+        true_dot.set_data([pose.x], [pose.y])
+        est_dot.set_data([tr.estimate[k, 0]], [tr.estimate[k, 1]])
+        returns.set_data(pts[:, 0], pts[:, 1])
+        return true_dot, est_dot, returns
+
+    FuncAnimation(fig, draw, frames=frames, blit=False).save(p, writer=PillowWriter(fps=fps))
+    return p
+
+
+def _parse_params(values: list[str], what: str) -> dict[str, Any]:
+    """``name=value`` pairs; values parsed as JSON where possible (numbers, lists), else text."""
+    out: dict[str, Any] = {}
+    for item in values:
+        name, sep, raw = item.partition("=")
+        if not sep or not name:
+            raise ValueError(f"{what} entries must be name=value, got {item!r}")
+        try:
+            out[name] = json.loads(raw)
+        except json.JSONDecodeError:
+            out[name] = raw
+    return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``python -m corridor_env.loop`` command line."""
+    p = argparse.ArgumentParser(prog="python -m corridor_env.loop",
+                                description="Run one closed-loop episode (localize, plan, "
+                                            "control, step) and report it.")
+    p.add_argument("--scenario", default="straight", help="built-in scenario name or TOML path")
+    p.add_argument("--localizer", default="split_merge")
+    p.add_argument("--planner", default="potential_field")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--goal", type=float, nargs=2, metavar=("X", "Y"), help="world goal [m]")
+    p.add_argument("--use-map", action="store_true", help="give the scenario walls to the planner")
+    p.add_argument("--max-steps", type=int)
+    p.add_argument("--planner-param", action="append", default=[], metavar="NAME=VALUE")
+    p.add_argument("--localizer-param", action="append", default=[], metavar="NAME=VALUE")
+    p.add_argument("--render", action="store_true", help="show the episode live (pygame window)")
+    p.add_argument("--plot", metavar="PNG", help="save a plot of the paths")
+    p.add_argument("--animate", metavar="GIF", help="save an animation of the episode")
+    p.add_argument("--out", metavar="DIR",
+                   help="save episode.json, episode.clf (CARMEN) and TUM files here")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run one episode from the command line; exit status 0 on success, 1 otherwise."""
+    args = build_parser().parse_args(argv)
+    try:
+        result = run_episode(
+            scenario=args.scenario, localizer=args.localizer, planner=args.planner,
+            seed=args.seed, goal=args.goal, use_map=args.use_map, max_steps=args.max_steps,
+            planner_params=_parse_params(args.planner_param, "--planner-param"),
+            localizer_params=_parse_params(args.localizer_param, "--localizer-param"),
+            render_mode="human" if args.render else None,
+        )
+        saved = result.save_all(args.out) if args.out else []
+        if args.plot:
+            saved.append(plot_episode(result, args.plot))
+        if args.animate:
+            saved.append(animate_episode(result, args.animate))
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    summary = result.summary()
+    summary.pop("config")
+    for key, value in summary.items():
+        print(f"{key:>24}: {value}")
+    for path in saved:
+        print(f"{'saved':>24}: {path}")
+    return 0 if result.success else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

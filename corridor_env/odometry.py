@@ -83,7 +83,7 @@ class Odometry:
 
     def reset(self) -> None:
         """Zero the wheel angles, the tick counts and the pose."""
-        self.wheel_angle = [0.0, 0.0]  # true wheel rotation [rad]
+        self.wheel_ticks_exact = [0.0, 0.0]  # true wheel rotation, in ticks
         self.ticks = [0, 0]
         self.x = self.y = self.theta = 0.0
 
@@ -102,15 +102,15 @@ class Odometry:
     def advance(self, left_speed: float, right_speed: float, dt: float) -> None:
         """Turn the wheels at nominal surface speeds [m/s] for ``dt`` [s], count the ticks
         and integrate the pose from them (midpoint rule on the arc)."""
-        r = self.wheel_radius
-        d_ticks = []
-        for k, v in enumerate((left_speed, right_speed)):
-            self.wheel_angle[k] += v * dt / r
-            t = math.floor(self.wheel_angle[k] / self._rad_per_tick)
-            d_ticks.append(t - self.ticks[k])
-            self.ticks[k] = t
-        dl = d_ticks[0] * self._metres_per_tick
-        dr = d_ticks[1] * self._metres_per_tick
+        k = dt / (self.wheel_radius * self._rad_per_tick)  # ticks per (m/s)
+        self.wheel_ticks_exact[0] += left_speed * k
+        self.wheel_ticks_exact[1] += right_speed * k
+        tl = math.floor(self.wheel_ticks_exact[0])
+        tr = math.floor(self.wheel_ticks_exact[1])
+        dl = (tl - self.ticks[0]) * self._metres_per_tick
+        dr = (tr - self.ticks[1]) * self._metres_per_tick
+        self.ticks[0] = tl
+        self.ticks[1] = tr
         ds = 0.5 * (dl + dr)
         dth = (dr - dl) / self.track_width
         mid = self.theta + 0.5 * dth

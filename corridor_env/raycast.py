@@ -20,91 +20,102 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["SegmentGrid", "cast_rays", "NO_SEGMENT"]
+__all__ = ["SegmentGrid", "cast_rays", "to_point_direction", "NO_SEGMENT"]
 
 NO_SEGMENT = -1
+_NO_IDS = np.zeros(0, dtype=np.int64)
 _PAD = 1e-6  # [m] cells are widened by this when segments are registered (round-off guard)
 
 
-@njit(cache=True)
-def _ray_segment(ox, oy, dx, dy, ax, ay, bx, by):
-    """Distance along the unit ray (ox, oy) + t (dx, dy) to segment a-b, or inf."""
-    ex = bx - ax
-    ey = by - ay
-    denom = dx * ey - dy * ex
-    if denom == 0.0:
-        return math.inf
-    wx = ax - ox
-    wy = ay - oy
-    t = (wx * ey - wy * ex) / denom
-    u = (wx * dy - wy * dx) / denom
-    if t >= 0.0 and 0.0 <= u <= 1.0:
-        return t
-    return math.inf
+@njit(cache=True, error_model="numpy", inline="always")
+def _nearest(ox, oy, dx, dy, segs, lo, hi, best, best_i, ids, id_offset):
+    """Nearest hit closer than ``best`` of the unit ray (ox, oy) + t (dx, dy) among
+    ``segs[lo:hi]`` (point-direction form a + u e, u in [0, 1]): the exact float64
+    ``t = cross(a - o, e) / cross(d, e)``. Branch-free, so the loop vectorizes; a
+    parallel segment gives a non-finite t or u and fails the tests. Returns (best, id),
+    the id from ``ids[k]``, or ``k + id_offset`` when ``ids`` is empty."""
+    for k in range(lo, hi):
+        ex = segs[k, 2]
+        ey = segs[k, 3]
+        wx = segs[k, 0] - ox
+        wy = segs[k, 1] - oy
+        den = dx * ey - dy * ex
+        t = (wx * ey - wy * ex) / den
+        u = (wx * dy - wy * dx) / den
+        hit = (t >= 0.0) & (t < best) & (u >= 0.0) & (u <= 1.0)
+        best = t if hit else best
+        if ids.shape[0]:
+            best_i = ids[k] if hit else best_i
+        else:
+            best_i = k + id_offset if hit else best_i
+    return best, best_i
 
 
-@njit(cache=True)
-def _cast_one(ox, oy, dx, dy, max_range, segs, x0, y0, cell, nx, ny, cell_start, cell_items,
-              moving):
-    best = max_range
-    best_i = -1
-    # moving segments: few, tested against every ray
-    for j in range(moving.shape[0]):
-        t = _ray_segment(ox, oy, dx, dy, moving[j, 0], moving[j, 1], moving[j, 2], moving[j, 3])
-        if t < best:
-            best = t
-            best_i = segs.shape[0] + j
-    if segs.shape[0] == 0:
+@njit(cache=True, error_model="numpy", inline="always")
+def _cast_one(ox, oy, dx, dy, max_range, n_static, x0, y0, cell, nx, ny, cell_start,
+              cell_items, cell_segs, moving):
+    """Nearest hit (distance, segment index) of one unit ray; index -1 when none."""
+    best, best_i = _nearest(ox, oy, dx, dy, moving, 0, moving.shape[0], max_range, -1,
+                            _NO_IDS, n_static)
+    if cell_start[-1] == 0:
         return best, best_i
-    # clip the ray to the grid box [x0, x0 + nx cell] x [y0, y0 + ny cell]
-    x1 = x0 + nx * cell
-    y1 = y0 + ny * cell
-    t_in = 0.0
+    inv_cell = 1.0 / cell
+    gx = (ox - x0) * inv_cell  # origin in cell units
+    gy = (oy - y0) * inv_cell
+    inv_x = 1.0 / dx if dx != 0.0 else math.inf
+    inv_y = 1.0 / dy if dy != 0.0 else math.inf
     t_out = best
-    if dx != 0.0:
-        ta = (x0 - ox) / dx
-        tb = (x1 - ox) / dx
-        t_in = max(t_in, min(ta, tb))
-        t_out = min(t_out, max(ta, tb))
-    elif not x0 <= ox <= x1:
-        return best, best_i
-    if dy != 0.0:
-        ta = (y0 - oy) / dy
-        tb = (y1 - oy) / dy
-        t_in = max(t_in, min(ta, tb))
-        t_out = min(t_out, max(ta, tb))
-    elif not y0 <= oy <= y1:
-        return best, best_i
-    if t_in > t_out:
-        return best, best_i
-    px = ox + t_in * dx
-    py = oy + t_in * dy
-    cx = min(max(int(math.floor((px - x0) / cell)), 0), nx - 1)
-    cy = min(max(int(math.floor((py - y0) / cell)), 0), ny - 1)
-    step_x = 1 if dx > 0.0 else -1
-    step_y = 1 if dy > 0.0 else -1
-    if dx != 0.0:
-        nxt = x0 + (cx + (1 if dx > 0.0 else 0)) * cell
-        t_max_x = (nxt - ox) / dx
-        t_delta_x = cell / abs(dx)
+    if not (0.0 <= gx < nx and 0.0 <= gy < ny):
+        # origin outside the grid: start where the ray enters the grid box
+        t_in = 0.0
+        if dx != 0.0:
+            ta = (x0 - ox) * inv_x
+            tb = (x0 + nx * cell - ox) * inv_x
+            t_in = max(t_in, min(ta, tb))
+            t_out = min(t_out, max(ta, tb))
+        elif not 0.0 <= gx <= nx:
+            return best, best_i
+        if dy != 0.0:
+            ta = (y0 - oy) * inv_y
+            tb = (y0 + ny * cell - oy) * inv_y
+            t_in = max(t_in, min(ta, tb))
+            t_out = min(t_out, max(ta, tb))
+        elif not 0.0 <= gy <= ny:
+            return best, best_i
+        if t_in > t_out:
+            return best, best_i
+        gx = (ox + t_in * dx - x0) * inv_cell
+        gy = (oy + t_in * dy - y0) * inv_cell
+    cx = min(max(int(gx), 0), nx - 1)  # gx >= 0 here (up to round-off): int() floors
+    cy = min(max(int(gy), 0), ny - 1)
+    if dx > 0.0:
+        step_x = 1
+        t_max_x = (x0 + (cx + 1) * cell - ox) * inv_x
+        t_delta_x = cell * inv_x
+    elif dx < 0.0:
+        step_x = -1
+        t_max_x = (x0 + cx * cell - ox) * inv_x
+        t_delta_x = -cell * inv_x
     else:
+        step_x = 0
         t_max_x = math.inf
         t_delta_x = math.inf
-    if dy != 0.0:
-        nxt = y0 + (cy + (1 if dy > 0.0 else 0)) * cell
-        t_max_y = (nxt - oy) / dy
-        t_delta_y = cell / abs(dy)
+    if dy > 0.0:
+        step_y = 1
+        t_max_y = (y0 + (cy + 1) * cell - oy) * inv_y
+        t_delta_y = cell * inv_y
+    elif dy < 0.0:
+        step_y = -1
+        t_max_y = (y0 + cy * cell - oy) * inv_y
+        t_delta_y = -cell * inv_y
     else:
+        step_y = 0
         t_max_y = math.inf
         t_delta_y = math.inf
     while True:
         c = cy * nx + cx
-        for k in range(cell_start[c], cell_start[c + 1]):
-            s = cell_items[k]
-            t = _ray_segment(ox, oy, dx, dy, segs[s, 0], segs[s, 1], segs[s, 2], segs[s, 3])
-            if t < best:
-                best = t
-                best_i = s
+        best, best_i = _nearest(ox, oy, dx, dy, cell_segs, cell_start[c], cell_start[c + 1],
+                                best, best_i, cell_items, 0)
         t_exit = min(t_max_x, t_max_y)
         if best <= t_exit or t_exit > t_out:
             break
@@ -121,20 +132,27 @@ def _cast_one(ox, oy, dx, dy, max_range, segs, x0, y0, cell, nx, ny, cell_start,
     return best, best_i
 
 
-@njit(cache=True)
-def _cast_all(ox, oy, angles, max_range, segs, x0, y0, cell, nx, ny, cell_start, cell_items,
-              moving, out_range, out_index):
-    for r in range(angles.shape[0]):
-        t, i = _cast_one(ox[r], oy[r], math.cos(angles[r]), math.sin(angles[r]), max_range,
-                         segs, x0, y0, cell, nx, ny, cell_start, cell_items, moving)
-        if i < 0:
-            out_range[r] = math.inf
-        else:
-            out_range[r] = t
-        out_index[r] = i
+@njit(cache=True, error_model="numpy")
+def _cast_all(px, py, pc, ps, beam_c, beam_s, diagonal, max_range, n_static, x0, y0, cell, nx,
+              ny, cell_start, cell_items, cell_segs, moving, out_range, out_index):
+    """Cast beams (beam_c, beam_s) from sensor poses (px, py, cos pc, sin ps): every beam
+    from every pose (ray g * B + b), or with ``diagonal`` beam b from pose b only."""
+    n_beams = beam_c.shape[0]
+    n_poses = 1 if diagonal else px.shape[0]
+    for g in range(n_poses):
+        for b in range(n_beams):
+            p = b if diagonal else g
+            c, s = pc[p], ps[p]
+            dx = beam_c[b] * c - beam_s[b] * s
+            dy = beam_s[b] * c + beam_c[b] * s
+            r = g * n_beams + b
+            t, i = _cast_one(px[p], py[p], dx, dy, max_range, n_static, x0, y0, cell, nx, ny,
+                             cell_start, cell_items, cell_segs, moving)
+            out_range[r] = t if i >= 0 else math.inf
+            out_index[r] = i
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _register(segs, x0, y0, cell, nx, ny):
     """Cells each segment touches (conservatively, cells padded by _PAD), as CSR arrays."""
     counts = np.zeros(nx * ny + 1, dtype=np.int64)
@@ -184,25 +202,37 @@ def _as_segments(segments: ArrayLike, name: str) -> NDArray[np.float64]:
     return segs
 
 
+def to_point_direction(segments: NDArray[np.float64], out: NDArray[np.float64] | None = None
+                       ) -> NDArray[np.float64]:
+    """Rows [ax, ay, bx, by] -> [ax, ay, bx - ax, by - ay], the kernels' segment form."""
+    if out is None:
+        out = np.empty_like(segments)
+    out[:, :2] = segments[:, :2]
+    np.subtract(segments[:, 2:], segments[:, :2], out=out[:, 2:])
+    return out
+
+
 class SegmentGrid:
     """Static segments (M, 4) [m] binned into square cells for fast exact ray casting.
 
-    ``cell`` [m] defaults to a size that puts about one to two segments in each occupied
-    cell: the bounding box's longer side over ``sqrt(M)``, at least 0.5 m.
+    ``cell`` [m] defaults to 0.6 times the square root of the bounding-box area per
+    segment (at least 0.25 m), the best trade of DDA steps against segment tests measured
+    on corridors of 20 and 500 segments.
     """
 
     def __init__(self, segments: ArrayLike, cell: float | None = None) -> None:
         self.segments = _as_segments(segments, "segments")
         self.segments.flags.writeable = False
+        self.point_direction = to_point_direction(self.segments)
         m = self.segments.shape[0]
         if m:
             pts = self.segments.reshape(-1, 2)
             lo, hi = pts.min(axis=0) - 0.5, pts.max(axis=0) + 0.5
         else:
             lo, hi = np.zeros(2), np.ones(2)
-        extent = float(max(hi - lo))
         if cell is None:
-            cell = max(extent / max(math.sqrt(m), 1.0), 0.5)
+            # measured on corridors with 20 and 500 segments: about 0.6 sqrt(area per segment)
+            cell = max(0.6 * math.sqrt(float(np.prod(hi - lo)) / max(m, 1)), 0.25)
         if not (math.isfinite(cell) and cell > 0.0):
             raise ValueError(f"SegmentGrid cell must be a positive size in metres, got {cell!r}")
         self.cell = float(cell)
@@ -212,6 +242,8 @@ class SegmentGrid:
         self.cell_start, self.cell_items = _register(
             self.segments, self.x0, self.y0, self.cell, self.nx, self.ny
         )
+        # each cell's segments copied contiguously (point-direction form): no indirection
+        self.cell_segments = np.ascontiguousarray(self.point_direction[self.cell_items])
 
     def cast(
         self,
@@ -223,17 +255,20 @@ class SegmentGrid:
     ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
         """Cast rays from (ox[i], oy[i]) [m] at world angles[i] [rad] up to ``max_range`` [m].
 
-        ``ox``/``oy`` broadcast against ``angles``. Returns the hit distances [m] (``inf``
+        ``ox``/``oy`` broadcast against ``angles``; ``moving`` (K, 4) are extra segments
+        [ax, ay, bx, by] tested against every ray. Returns the hit distances [m] (``inf``
         where nothing is hit within ``max_range``) and the hit segment indices (static
         segment ``s`` or ``M + j`` for moving segment ``j``; ``NO_SEGMENT`` for none).
         """
         ang = np.ascontiguousarray(angles, dtype=np.float64).ravel()
+        n = ang.shape[0]
         ox_a = np.ascontiguousarray(np.broadcast_to(np.asarray(ox, np.float64), ang.shape))
         oy_a = np.ascontiguousarray(np.broadcast_to(np.asarray(oy, np.float64), ang.shape))
-        mov = _as_segments(moving, "moving") if moving is not None else _NO_MOVING
-        out_r = np.empty(ang.shape[0])
-        out_i = np.empty(ang.shape[0], dtype=np.int64)
-        cast_rays(ox_a, oy_a, ang, float(max_range), self, mov, out_r, out_i)
+        mov = to_point_direction(_as_segments(moving, "moving")) if moving is not None else _NO_MOVING
+        out_r = np.empty(n)
+        out_i = np.empty(n, dtype=np.int64)
+        cast_rays(ox_a, oy_a, np.cos(ang), np.sin(ang), np.ones(n), np.zeros(n), True,
+                  float(max_range), self, mov, out_r, out_i)
         return out_r, out_i
 
 
@@ -242,16 +277,27 @@ _NO_MOVING.flags.writeable = False
 
 
 def cast_rays(
-    ox: NDArray[np.float64],
-    oy: NDArray[np.float64],
-    angles: NDArray[np.float64],
+    px: NDArray[np.float64],
+    py: NDArray[np.float64],
+    pc: NDArray[np.float64],
+    ps: NDArray[np.float64],
+    beam_c: NDArray[np.float64],
+    beam_s: NDArray[np.float64],
+    diagonal: bool,
     max_range: float,
     grid: SegmentGrid,
     moving: NDArray[np.float64],
     out_range: NDArray[np.float64],
     out_index: NDArray[np.int64],
 ) -> None:
-    """Low-level form of `SegmentGrid.cast` writing into preallocated contiguous arrays
-    (all float64, ``moving`` (K, 4)); used on the hot paths to skip argument checks."""
-    _cast_all(ox, oy, angles, max_range, grid.segments, grid.x0, grid.y0, grid.cell, grid.nx,
-              grid.ny, grid.cell_start, grid.cell_items, moving, out_range, out_index)
+    """The hot path, on preallocated contiguous arrays without checks.
+
+    Sensor poses: positions (px, py) [m] and heading cosines/sines (pc, ps), shape (G,);
+    beams: direction cosines/sines in the sensor frame (beam_c, beam_s), shape (B,).
+    Casts every beam from every pose into ``out_*[g * B + b]``, or, with ``diagonal``
+    (G == B), beam b from pose b only (one scan whose beams fire from different poses).
+    ``moving`` (K, 4) holds moving segments in point-direction form (`to_point_direction`).
+    """
+    _cast_all(px, py, pc, ps, beam_c, beam_s, diagonal, max_range, grid.segments.shape[0],
+              grid.x0, grid.y0, grid.cell, grid.nx, grid.ny, grid.cell_start, grid.cell_items,
+              grid.cell_segments, moving, out_range, out_index)

@@ -13,13 +13,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import pymunk
+import shapely
 
 from corridor_env.config import require_positive
 from corridor_env.geometry import Pose2D
 from corridor_env.world import ROBOT_COLLISION_TYPE, World
 
-__all__ = ["RobotConfig", "Robot"]
+__all__ = ["RobotConfig", "Robot", "footprint", "fits"]
 
 
 @dataclass(frozen=True)
@@ -47,6 +49,17 @@ class RobotConfig:
                          "max_wheel_speed", "max_wheel_accel")
         if not isinstance(self.substeps, int) or self.substeps < 1:
             raise ValueError(f"RobotConfig.substeps must be a positive integer, got {self.substeps!r}")
+
+
+def footprint(config: RobotConfig, pose: Pose2D) -> shapely.Polygon:
+    """The robot's box at ``pose`` as a shapely polygon [m]."""
+    half = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * (config.length / 2, config.width / 2)
+    return shapely.Polygon(pose.transform_points(half))
+
+
+def fits(config: RobotConfig, free_space, pose: Pose2D) -> bool:
+    """True when the robot's box at ``pose`` lies wholly in ``free_space``."""
+    return bool(free_space.contains(footprint(config, pose)))
 
 
 class Robot:

@@ -133,6 +133,20 @@ class Scenario:
         """The nominal walls as an (M, 4) array [ax, ay, bx, by] [m]."""
         return wall_segments(self.walls)
 
+    def draw_start(self, rng: np.random.Generator | None) -> Pose2D:
+        """The nominal start moved by a uniform draw within ``start_jitter`` (None: nominal)."""
+        if rng is None or not any(self.start_jitter):
+            return self.start
+        d = rng.uniform(-1.0, 1.0, 3) * np.asarray(self.start_jitter)
+        return Pose2D(self.start.x + d[0], self.start.y + d[1], self.start.theta + d[2])
+
+    def draw_goal(self, rng: np.random.Generator | None) -> tuple[float, float]:
+        """The nominal goal moved by a uniform draw within ``goal_jitter`` (None: nominal)."""
+        if rng is None or not any(self.goal_jitter):
+            return self.goal
+        d = rng.uniform(-1.0, 1.0, 2) * np.asarray(self.goal_jitter)
+        return float(self.goal[0] + d[0]), float(self.goal[1] + d[1])
+
     def sample(
         self,
         rng: np.random.Generator | None,
@@ -143,17 +157,8 @@ class Scenario:
 
         ``start``/``goal`` override the drawn ones; they must lie in free space.
         """
-        if start is None:
-            start = self.start
-            if rng is not None and any(self.start_jitter):
-                d = rng.uniform(-1.0, 1.0, 3) * np.asarray(self.start_jitter)
-                start = Pose2D(start.x + d[0], start.y + d[1], start.theta + d[2])
-        if goal is None:
-            goal = self.goal
-            if rng is not None and any(self.goal_jitter):
-                d = rng.uniform(-1.0, 1.0, 2) * np.asarray(self.goal_jitter)
-                goal = (goal[0] + d[0], goal[1] + d[1])
-        goal = _point(goal, "goal")
+        start = self.draw_start(rng) if start is None else start
+        goal = self.draw_goal(rng) if goal is None else _point(goal, "goal")
         free = self.free_space
         for what, (x, y) in (("start", (start.x, start.y)), ("goal", goal)):
             if not free.contains(Point(x, y)):

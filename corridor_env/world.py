@@ -14,7 +14,7 @@ import shapely
 from numpy.typing import ArrayLike, NDArray
 
 from corridor_env.geometry import Pose2D
-from corridor_env.raycast import SegmentGrid, cast_rays
+from corridor_env.raycast import SegmentGrid, cast_rays, to_point_direction
 from corridor_env.scenarios import Layout, MoverSpec, Scenario
 
 __all__ = ["World", "WALL_COLLISION_TYPE", "ROBOT_COLLISION_TYPE", "MOVER_COLLISION_TYPE"]
@@ -69,6 +69,7 @@ class World:
             self.space.add(seg)
         self.movers = [_Mover(m, self.space) for m in layout.movers]
         self._moving = np.zeros((4 * len(self.movers), 4))
+        self._moving_pd = np.zeros_like(self._moving)  # point-direction form for the kernel
         self._update_moving_segments()
         self.time = 0.0
         self.robot = None
@@ -95,6 +96,7 @@ class World:
             rows = self._moving[4 * k: 4 * k + 4]
             rows[:, :2] = c
             rows[:, 2:] = np.roll(c, -1, axis=0)
+        to_point_direction(self._moving, out=self._moving_pd)
 
     def moving_segments(self) -> NDArray[np.float64]:
         """Current edges of the movers, (4 K, 4) [m]; read-only view."""
@@ -131,9 +133,12 @@ class World:
         """
         return self.grid.cast(ox, oy, angles, max_range, self._moving)
 
-    def cast_into(self, ox, oy, angles, max_range, out_range, out_index) -> None:
-        """`cast` into preallocated contiguous float64/int64 arrays (hot path)."""
-        cast_rays(ox, oy, angles, max_range, self.grid, self._moving, out_range, out_index)
+    def cast_beams(self, px, py, pc, ps, beam_c, beam_s, diagonal, max_range, out_range,
+                   out_index) -> None:
+        """The hot path: `corridor_env.raycast.cast_rays` against this world's walls and
+        movers, from sensor poses (px, py, cos, sin) along sensor-frame beams."""
+        cast_rays(px, py, pc, ps, beam_c, beam_s, diagonal, max_range, self.grid,
+                  self._moving_pd, out_range, out_index)
 
     def cast_pose(self, pose: Pose2D, angles: ArrayLike, max_range: float) -> NDArray[np.float64]:
         """Ranges [m] of beams at ``angles`` [rad] in the frame of sensor pose ``pose``."""

@@ -45,7 +45,7 @@ class AssociationParams:
     ``min_crossing`` [rad]: angle from which a second pair counts as crossing the
     reference. ``min_crossing_length`` [m]: the length a crossing pair needs to be preferred."""
 
-    length_tolerance: float = 0.3
+    length_tolerance: float = 0.5
     angle_tolerance: float = math.radians(3.0)
     max_rotation: float = math.radians(30.0)
     max_offset: float = 0.5

@@ -2,7 +2,8 @@
 
 ``E(dtheta, tx, ty) = (1/N) sum_i || q_i - (R(dtheta) p_i + T) ||^2``. The sum expands into
 six means of the points, so one evaluation costs O(1) whatever N is; a population is
-evaluated at once, vectorized. The steps (4.5.1): a random initial population around the
+evaluated at once (vectorized in numpy for `PairObjective`, in a numba kernel inside the
+generation loop). The steps (4.5.1): a random initial population around the
 prior; tournament selection of parents; blend crossover; Gaussian mutation whose scale
 shrinks each generation; the best ``elite`` individuals pass unchanged; it stops when the
 best objective improved by less than ``tolerance`` over ``stall_generations`` generations,
@@ -11,8 +12,10 @@ or after ``max_generations``. Every draw comes from the caller's Generator.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -31,15 +34,15 @@ class GAParams:
     per generation, ``tolerance`` [m^2] and ``stall_generations``: the stopping rule."""
 
     population: int = 32
-    max_generations: int = 60
+    max_generations: int = 80
     elite: int = 2
     crossover_rate: float = 0.8
     mutation_rate: float = 0.5
     init_spread: tuple[float, float] = (0.05, 0.10)
     mutation_scale: float = 0.3
-    shrink: float = 0.88
-    tolerance: float = 1e-9
-    stall_generations: int = 6
+    shrink: float = 0.85
+    tolerance: float = 1e-13
+    stall_generations: int = 10
 
     def __post_init__(self) -> None:
         require_range(self, "population", 4, 100_000)
@@ -78,6 +81,8 @@ class PairObjective:
         self.p_mean, self.q_mean = p.mean(axis=0), q.mean(axis=0)
         self.dot = float(np.mean(p[:, 0] * q[:, 0] + p[:, 1] * q[:, 1]))
         self.cross = float(np.mean(p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0]))
+        self.stats = np.array([self.pp, self.qq, *self.p_mean, *self.q_mean, self.dot,
+                               self.cross])
 
     def __call__(self, genes: NDArray[np.float64]) -> NDArray[np.float64]:
         """E for (P, 3) rows of ``dtheta, tx, ty``."""
@@ -91,44 +96,90 @@ class PairObjective:
                 - 2.0 * (qx * tx + qy * ty) + 2.0 * (rpx * tx + rpy * ty))
 
 
+@numba.njit(cache=True)
+def _objective(stats: NDArray[np.float64], theta: float, tx: float, ty: float) -> float:
+    pp, qq, px, py, qx, qy, dot, cross = stats
+    c, s = math.cos(theta), math.sin(theta)
+    return (qq + pp + tx * tx + ty * ty - 2.0 * (c * dot + s * cross)
+            - 2.0 * (qx * tx + qy * ty) + 2.0 * ((c * px - s * py) * tx + (s * px + c * py) * ty))
+
+
+# Hand-written kernel: the numpy version of one generation is ~15 array operations on
+# (population, 3) arrays, ~100 us per generation in profiling (3 ms per update); here a
+# generation costs ~1 us. The random numbers come in from the caller's Generator.
+@numba.njit(cache=True)
+def _evolve(stats: NDArray[np.float64], genes: NDArray[np.float64], fitness: NDArray[np.float64],
+            uniform: NDArray[np.float64], normal: NDArray[np.float64], elite: int,
+            crossover_rate: float, mutation_rate: float, scale: NDArray[np.float64],
+            shrink: float, best: NDArray[np.float64], done: int, tolerance: float,
+            stall: int) -> int:
+    """Run ``len(uniform)`` generations in place; ``best`` holds the best objective of each
+    generation so far (``done`` of them filled). Returns the generations filled, stopping
+    early (the result then < done + len(uniform)) when the stall rule is met."""
+    n = genes.shape[0]
+    children = np.empty_like(genes)
+    for g in range(uniform.shape[0]):
+        order = np.argsort(fitness)
+        for e in range(elite):
+            children[e] = genes[order[e]]
+        for i in range(elite, n):
+            u = uniform[g, i]
+            a = int(u[0] * n)
+            b = int(u[1] * n)
+            mother = a if fitness[a] <= fitness[b] else b  # binary tournaments
+            a = int(u[2] * n)
+            b = int(u[3] * n)
+            father = a if fitness[a] <= fitness[b] else b
+            for k in range(3):
+                if u[4] < crossover_rate:  # blend crossover, one weight per gene
+                    w = u[5 + k]
+                    children[i, k] = w * genes[mother, k] + (1.0 - w) * genes[father, k]
+                else:
+                    children[i, k] = genes[mother, k]
+                if u[8] < mutation_rate:  # Gaussian mutation
+                    children[i, k] += normal[g, i, k] * scale[k]
+        for k in range(3):
+            scale[k] *= shrink
+        genes[:, :] = children
+        low = math.inf
+        for i in range(n):
+            fitness[i] = _objective(stats, genes[i, 0], genes[i, 1], genes[i, 2])
+            low = min(low, fitness[i])
+        best[done] = low
+        done += 1
+        if done > stall and best[done - 1 - stall] - best[done - 1] < tolerance:
+            return done
+    return done
+
+
 def minimize_ga(objective: PairObjective, prior: Pose2D, rng: np.random.Generator,
                 params: GAParams = GAParams()) -> GAResult:
-    """Run the GA from a population around ``prior``."""
+    """Run the GA from a population around ``prior``; the random numbers are drawn from
+    ``rng`` one block of ``stall_generations`` generations at a time."""
     n = params.population
     spread = np.array([params.init_spread[0], params.init_spread[1], params.init_spread[1]])
     centre = np.array([prior.theta, prior.x, prior.y])
     genes = centre + rng.uniform(-1.0, 1.0, (n, 3)) * spread
     genes[0] = centre
+    stats = objective.stats
     fitness = objective(genes)
     scale = params.mutation_scale * spread
-    best_history = [float(fitness.min())]
-    generation = 0
-    rows = np.arange(n)
-    for generation in range(1, params.max_generations + 1):  # noqa: B007
-        order = np.argsort(fitness, kind="stable")
-        elite = genes[order[: params.elite]]
-        # selection: binary tournaments, two parents per child
-        contenders = rng.integers(0, n, size=(n, 2, 2))
-        winners = np.where(fitness[contenders[..., 0]] <= fitness[contenders[..., 1]],
-                           contenders[..., 0], contenders[..., 1])
-        mother, father = genes[winners[:, 0]], genes[winners[:, 1]]
-        # crossover: per-gene blend of the parents
-        alpha = rng.random((n, 3))
-        crossed = rng.random(n) < params.crossover_rate
-        children = np.where(crossed[:, None], alpha * mother + (1.0 - alpha) * father, mother)
-        # mutation: Gaussian, shrinking with the generations
-        mutated = rng.random(n) < params.mutation_rate
-        children = children + mutated[:, None] * rng.normal(0.0, 1.0, (n, 3)) * scale
-        scale = scale * params.shrink
-        children[rows[: params.elite]] = elite
-        genes, fitness = children, objective(children)
-        best_history.append(float(fitness.min()))
-        if (generation >= params.stall_generations
-                and best_history[-params.stall_generations - 1] - best_history[-1]
-                < params.tolerance):
+    best = np.empty(params.max_generations + 1)
+    best[0] = fitness.min()
+    done = 1
+    while done <= params.max_generations:
+        block = min(params.stall_generations, params.max_generations + 1 - done)
+        uniform = rng.random((block, n, 9))
+        normal = rng.standard_normal((block, n, 3))
+        filled = _evolve(stats, genes, fitness, uniform, normal, params.elite,
+                         params.crossover_rate, params.mutation_rate, scale, params.shrink,
+                         best, done, params.tolerance, params.stall_generations)
+        stopped = filled < done + block
+        done = filled
+        if stopped:
             break
-    best = genes[int(np.argmin(fitness))]
-    return GAResult(Pose2D(best[1], best[2], best[0]), float(fitness.min()), generation)
+    i = int(np.argmin(fitness))
+    return GAResult(Pose2D(genes[i, 1], genes[i, 2], genes[i, 0]), float(fitness[i]), done - 1)
 
 
 def objective_value(p: NDArray[np.float64], q: NDArray[np.float64], motion: Pose2D) -> float:

@@ -115,7 +115,7 @@ class ICPLocalizer(Localizer):
     Params = ICPParams
 
     # -- reference ----------------------------------------------------------------------
-    def _points(self, scan: Scan) -> np.ndarray:
+    def scan_points(self, scan: Scan) -> np.ndarray:
         """The scan's valid points within ``max_range_m``, sensor frame, beam order."""
         with np.errstate(invalid="ignore"):
             keep = scan.valid & (np.asarray(scan.ranges) <= self.params.max_range_m)
@@ -140,17 +140,36 @@ class ICPLocalizer(Localizer):
             self._pieces.append((world[far], world_normals[far]))
         else:
             self._pieces.append((world, world_normals))
+        self._rebuild()
+
+    def _rebuild(self) -> None:
         self._ref = np.concatenate([w for w, _ in self._pieces])
         self._nrm = np.concatenate([n for _, n in self._pieces])
         if self._ref.shape[0] > 0:
-            self._grid = build_grid(self._ref, p.gate_start_m)
+            self._grid = build_grid(self._ref, self.params.gate_start_m)
+
+    def move_frame(self, transform: Pose2D) -> None:
+        """Re-express everything in a corrected world frame: the pose, the keyframes and
+        the reference are mapped by ``transform`` (new world <- old world), e.g. after a
+        pose-graph optimization moved the map."""
+        if self._reference is None:
+            raise RuntimeError("move_frame called before reset")
+        c, s = math.cos(transform.theta), math.sin(transform.theta)
+        rot_t = np.array([[c, s], [-s, c]])
+        pieces = [(transform.transform_points(w) if w.size else w, n @ rot_t)
+                  for w, n in self._pieces]
+        self._pieces.clear()
+        self._pieces.extend(pieces)
+        self._pose = transform.compose(self._pose)
+        self._keyframe_pose = transform.compose(self._keyframe_pose)
+        self._rebuild()
 
     def _reset(self, scan: Scan, pose: Pose2D) -> None:
         p = self.params
         self._pieces: deque[tuple[np.ndarray, np.ndarray]] | list[tuple[np.ndarray, np.ndarray]]
         self._pieces = deque(maxlen=p.submap_scans) if p.reference == "keyframes" else []
         self._ref = np.zeros((0, 2))
-        self._insert(self._points(scan), pose)
+        self._insert(self.scan_points(scan), pose)
 
     # -- update -------------------------------------------------------------------------
     def _prior(self, odom: Pose2D | None) -> np.ndarray:
@@ -176,7 +195,7 @@ class ICPLocalizer(Localizer):
 
     def _update(self, scan: Scan, odom: Pose2D | None) -> Estimate:
         p = self.params
-        points = self._points(scan)
+        points = self.scan_points(scan)
         if points.shape[0] < p.min_points:
             return self._fail(points, odom, f"only {points.shape[0]} valid beams (need "
                                             f"{p.min_points})")

@@ -248,7 +248,8 @@ def icp_solve(src: np.ndarray, ref: np.ndarray, nrm: np.ndarray, meta: np.ndarra
         g += prior_info @ d
         if matched < 3 and prior_info[0, 0] <= 0.0:
             break
-        step = -np.linalg.solve(h + 1e-12 * np.eye(3), g)
+        damping = 1e-9 * (h[0, 0] + h[1, 1] + h[2, 2] + 1.0)  # keeps a degenerate h invertible
+        step = -np.linalg.solve(h + damping * np.eye(3), g)
         x += step
         at_end = gate <= gate_end
         gate = max(gate_end, gate * gate_decay)

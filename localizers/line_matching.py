@@ -42,7 +42,7 @@ class LineMatchingParams:
     theta [rad])).
     """
 
-    length_tolerance: float = 0.3
+    length_tolerance: float = 0.5
     angle_tolerance: float = math.radians(3.0)
     max_rotation: float = math.radians(30.0)
     max_offset: float = 0.5

@@ -30,7 +30,7 @@ class SplitMergeParams(LineMatchingParams):
     ``min_points``: segments representing fewer scan points are not features.
     """
 
-    threshold: float = 0.20
+    threshold: float = 0.10
     break_distance: float = 0.5
     refit: bool = True
     min_points: int = 5

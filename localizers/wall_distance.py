@@ -89,7 +89,7 @@ class WallDistanceParams:
     search_range: float = math.radians(10.0)
     search_step: tuple[float, float] = (math.radians(0.5), 0.05)
     max_beam_gap: int = 3
-    min_wall_points: int = 5
+    min_wall_points: int = 3
     min_wall_length: float = 0.5
     max_wall_jump: float = 0.1
     laser_mount: Pose2D = Pose2D()
@@ -235,8 +235,8 @@ class WallDistanceLocalizer(Localizer):
                          ) -> dict[str, list[NDArray[np.float64]]]:
         """5.2.3: the line-generation search. For each slope in the range, the points that
         satisfy each k (within the k step, measured perpendicular to the line) are counted
-        at once by binning ``k_i = y_i - m x_i``; the best lines of each category are kept,
-        their points cut into walls where more than ``max_beam_gap`` beams lie between two
+        at once by binning ``k_i = y_i - m x_i``; the best line of each category is kept,
+        its points cut into walls where more than ``max_beam_gap`` beams lie between two
         consecutive ones (a line through points of several walls is not a wall)."""
         p: WallDistanceParams = self.params
         angle_step, k_step = p.search_step
@@ -249,25 +249,25 @@ class WallDistanceLocalizer(Localizer):
             base = cell.min()
             width = int(cell.max() - base) + 1
             flat = np.arange(len(phi))[:, None] * width + (cell - base)
-            counts = np.bincount(flat.ravel(), minlength=len(phi) * width)
-            for best in np.argsort(counts, kind="stable")[::-1][:6]:
-                if counts[best] < p.min_wall_points:
-                    break
-                row, col = divmod(int(best), width)
+            counts = np.bincount(flat.ravel(), minlength=len(phi) * width).reshape(len(phi), width)
+            rho = (np.arange(width) + base + 0.5) * k_step  # each column's normal offset
+            # normal (-sin phi, cos phi): +y for side walls (rho > 0: left, REP-103), -x for
+            # opposite walls (rho < 0: in front)
+            sides = (("left", rho > 0.0), ("right", rho < 0.0)) if kind == "side" else (
+                ("opposite", rho < 0.0),)
+            for category, columns in sides:
+                masked = np.where(columns[None, :], counts, 0)
+                row, col = np.unravel_index(int(np.argmax(masked)), masked.shape)
+                if masked[row, col] < p.min_wall_points:
+                    continue
                 on_line = cell[row] == col + base
                 members, member_beams = pts[on_line], beams[on_line]
                 cuts = np.flatnonzero(np.diff(member_beams) > p.max_beam_gap) + 1
-                pieces = [self._refine(pts, beams, piece, piece_beams, k_step)
-                          for piece, piece_beams in zip(np.split(members, cuts),
-                                                        np.split(member_beams, cuts), strict=True)
-                          if len(piece) >= p.min_wall_points]
-                rho = (col + base + 0.5) * k_step
-                if kind == "opposite":
-                    # normal (-sin phi, cos phi) with phi ~ pi/2 - psi points to -x: in front
-                    if rho < 0.0:
-                        out["opposite"].extend(pieces)
-                else:
-                    out["left" if rho > 0.0 else "right"].extend(pieces)
+                out[category].extend(
+                    self._refine(pts, beams, piece, piece_beams, k_step)
+                    for piece, piece_beams in zip(np.split(members, cuts),
+                                                  np.split(member_beams, cuts), strict=True)
+                    if len(piece) >= p.min_wall_points)
         return out
 
     @staticmethod

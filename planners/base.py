@@ -166,10 +166,16 @@ class Planner(ABC):
             return Command(reached=True, target=(float(self._goal[0]), float(self._goal[1])))
         return self._plan(pose, scan)
 
+    def sensor_xyt(self, pose: Pose2D) -> tuple[float, float, float]:
+        """The scanner's world pose (x, y [m], theta [rad], theta unwrapped) when the robot
+        is at ``pose``; plain floats, because the potential field step is timed in us."""
+        m = self.params.laser_mount
+        c, s = math.cos(pose.theta), math.sin(pose.theta)
+        return pose.x + c * m.x - s * m.y, pose.y + s * m.x + c * m.y, pose.theta + m.theta
+
     def sensor_pose(self, pose: Pose2D) -> Pose2D:
         """The scanner's world pose when the robot is at ``pose``."""
-        mount = self.params.laser_mount
-        return pose if mount == Pose2D() else pose.compose(mount)
+        return Pose2D(*self.sensor_xyt(pose))
 
     @abstractmethod
     def _reset(self) -> None:

@@ -15,6 +15,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from corridor_env.config import require_in, require_non_negative, require_positive
 from corridor_env.geometry import Pose2D, Scan
@@ -26,12 +27,30 @@ from planners.potentials import (
     repulsive_gradient,
 )
 from planners.progress import ProgressMonitor
-from planners.scan_points import ScanProjector
+from planners.scan_points import ScanProjector, world_points
 
 __all__ = ["PotentialFieldParams", "PotentialFieldPlanner"]
 
 ATTRACTIONS = ("combined", "conical", "quadratic")
 REPULSIONS = ("sum", "nearest")
+
+
+@njit(cache=True)
+def net_force(q, goal, ranges, cos_a, sin_a, range_min, range_max, sensor_x, sensor_y,
+              sensor_theta, attraction, zeta, d_star, eta, q_star, nearest, radius):
+    """``-grad U`` at ``q``: the attraction (index into `ATTRACTIONS`) plus the repulsion
+    of the scan's returns seen from the sensor pose. One compiled call per step, so the
+    step stays within its 20 us budget."""
+    if attraction == 0:
+        grad = combined_gradient(q, goal, zeta, d_star)
+    elif attraction == 1:
+        grad = conical_gradient(q, goal, zeta)
+    else:
+        grad = quadratic_gradient(q, goal, zeta)
+    points = world_points(ranges, cos_a, sin_a, range_min, range_max, sensor_x, sensor_y,
+                          sensor_theta)
+    grad += repulsive_gradient(q, points, eta, q_star, nearest, radius)
+    return -grad
 
 
 @dataclass(frozen=True)
@@ -54,8 +73,8 @@ class PotentialFieldParams(PlannerParams):
     attraction: str = "combined"
     zeta: float = 1.0
     d_star: float = 1.0
-    eta: float = 0.01
-    q_star: float = 1.0
+    eta: float = 0.05
+    q_star: float = 1.5
     repulsion: str = "nearest"
     min_force: float = 0.01
     progress_window: int = 60
@@ -81,6 +100,8 @@ class PotentialFieldPlanner(Planner):
         super().__init__(**params)
         p = self.params
         self._project = ScanProjector()
+        self._attraction = ATTRACTIONS.index(p.attraction)
+        self._nearest = p.repulsion == "nearest"
         self._monitor = ProgressMonitor(p.progress_window, p.min_progress, p.max_reversals)
 
     def _reset(self) -> None:
@@ -89,17 +110,12 @@ class PotentialFieldPlanner(Planner):
     def force(self, pose: Pose2D, scan: Scan) -> np.ndarray:
         """The net force ``-grad U`` [m/s] at ``pose`` from the goal and the scan's returns."""
         p = self.params
-        q = np.array((pose.x, pose.y))
-        points = self._project(scan, self.sensor_pose(pose))
-        if p.attraction == "combined":
-            grad = combined_gradient(q, self._goal, p.zeta, p.d_star)
-        elif p.attraction == "conical":
-            grad = conical_gradient(q, self._goal, p.zeta)
-        else:
-            grad = quadratic_gradient(q, self._goal, p.zeta)
-        grad += repulsive_gradient(q, points, p.eta, p.q_star, p.repulsion == "nearest",
-                                   p.robot_radius)
-        return -grad
+        cos_a, sin_a = self._project.trig(scan)
+        sx, sy, st = self.sensor_xyt(pose)
+        return net_force(np.array((pose.x, pose.y)), self._goal, scan.ranges, cos_a, sin_a,
+                         scan.range_min, scan.range_max, sx, sy, st,
+                         self._attraction, p.zeta, p.d_star, p.eta, p.q_star, self._nearest,
+                         p.robot_radius)
 
     def _plan(self, pose: Pose2D, scan: Scan) -> Command:
         p = self.params

@@ -36,6 +36,7 @@ class ProgressMonitor:
         self._since_anchor = 0
         self._previous: tuple[float, float] | None = None
         self._reversals: deque[bool] = deque(maxlen=self.window)
+        self._reversal_count = 0  # sum(self._reversals), kept running
 
     def update(self, distance: float, direction: tuple[float, float]) -> str:
         """Record one plan call; the reason the planner is stuck, or ``""``."""
@@ -47,10 +48,13 @@ class ProgressMonitor:
         reversed_ = prev is not None and (
             prev[0] * direction[0] + prev[1] * direction[1] < _REVERSAL_COS
         )
+        if len(self._reversals) == self.window:
+            self._reversal_count -= self._reversals[0]
         self._reversals.append(reversed_)
+        self._reversal_count += reversed_
         self._previous = direction
-        if sum(self._reversals) >= self.max_reversals:
-            return f"oscillation: {sum(self._reversals)} direction reversals in {self.window} steps"
+        if self._reversal_count >= self.max_reversals:
+            return f"oscillation: {self._reversal_count} direction reversals in {self.window} steps"
         if self._since_anchor >= self.window:
             return (
                 f"no progress: distance to goal {distance:.2f} m has not fallen by "

@@ -219,7 +219,7 @@ class WavefrontPlanner(Planner):
         if start is None:
             return Command(stuck=True, reason="no path to the goal on the occupancy grid")
         cells = descend(self._dist, start[0], start[1])
-        path = [(pose.x, pose.y)] + [grid.center(r, c) for r, c in cells[1:-1]]
+        path = [(pose.x, pose.y)] + [grid.center(r, c) for r, c in cells[1:-1].tolist()]
         path.append((float(self._goal[0]), float(self._goal[1])))
         target = self._lookahead_point(path)
         dx, dy = target[0] - pose.x, target[1] - pose.y

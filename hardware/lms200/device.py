@@ -74,7 +74,9 @@ class Faults:
     after ``power_up_delay`` [s]; ``reset_after_scans``: reset by itself once, after that
     many B0h; ``streaming_baud``: start as a unit left streaming (mode 24h) at that baud;
     ``link_drop_after_scans``: the link goes away once, after that many B0h, for
-    ``link_down_s`` [s, wall clock] (a TCP link is closed; a pty goes deaf and mute).
+    ``link_down_s`` [s, wall clock] (a TCP link is closed; a pty goes deaf and mute);
+    ``nak_rate``: chance per host telegram that noise on the host's line makes the unit
+    see a bad CRC and answer NAK.
     """
 
     bit_error_rate: float = 0.0
@@ -86,9 +88,10 @@ class Faults:
     streaming_baud: int | None = None
     link_drop_after_scans: int | None = None
     link_down_s: float = 0.5
+    nak_rate: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("bit_error_rate", "drop_rate", "cut_rate"):
+        for name in ("bit_error_rate", "drop_rate", "cut_rate", "nak_rate"):
             require_range(self, name, 0.0, 1.0)
         require_non_negative(self, "power_up_delay")
         require_positive(self, "link_down_s")
@@ -219,7 +222,8 @@ class Device:
             address = frame[1]
             if address != p.HOST_ADDRESS:
                 continue  # another unit's telegram: silence
-            if p.crc16(frame[:-2]) != (frame[-2] | frame[-1] << 8):
+            noisy = bool(self.faults.nak_rate) and self.rng.random() < self.faults.nak_rate
+            if noisy or p.crc16(frame[:-2]) != (frame[-2] | frame[-1] << 8):
                 self.stats.naks += 1
                 self._after(now, self.config.ack_delay, lambda: self._send(bytes([p.NAK])))
                 continue

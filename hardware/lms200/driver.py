@@ -99,6 +99,9 @@ class DriverConfig:
             p.distance_bits(self.measuring_mode)
         require_positive(self, "timeout", "mode_timeout", "config_timeout", "probe_timeout",
                          "inter_byte_timeout", "settle", "reconnect_delay")
+        if self.inter_byte_timeout <= 0.014:
+            raise ValueError(f"DriverConfig.inter_byte_timeout must exceed the LMS's 14 ms "
+                             f"inter-byte pause, got {self.inter_byte_timeout!r}")
         if self.scan_timeout is not None:
             require_positive(self, "scan_timeout")
         for name in ("retries", "recoveries"):
@@ -211,13 +214,15 @@ class LMS200:
         port = self._port
         if port is None:
             raise LinkLostError(f"{self.url}: the port is closed")
+        first = True
         while True:
             while self._events:
                 yield self._events.popleft()
             try:
                 waiting = port.in_waiting
-                if waiting == 0 and time.monotonic() >= deadline:
-                    return
+                if time.monotonic() >= deadline and (waiting == 0 or not first):
+                    return  # past the deadline only one read, of what is already here
+                first = False
                 data = port.read(max(1, waiting))  # waits at most inter_byte_timeout
             except (OSError, serial.SerialException) as err:
                 raise LinkLostError(f"{self.url}: read failed ({err})") from err

@@ -127,6 +127,87 @@ class Emulator:
         self._start(accept, reconnect=accept)
         return self.url
 
+    def serve_rfc2217(self, port: int = 0) -> str:
+        """Serve as an RFC 2217 serial server on 127.0.0.1:``port`` (0 = any free port);
+        returns ``rfc2217://...``. pyserial's PortManager applies the client's baud to
+        the emulator's pty, so baud mismatches are emulated as on a pty."""
+        import serial
+        import serial.rfc2217
+
+        tty_path = self.serve_pty()
+        server = socket.create_server(("127.0.0.1", port))
+        self._sockets.append(server)
+        url = f"rfc2217://127.0.0.1:{server.getsockname()[1]}"
+
+        class PtyLine(serial.Serial):
+            """A pty has no modem lines: they read low, and RTS/DTR writes are ignored."""
+
+            cts = dsr = ri = cd = property(lambda self: False)
+
+            def _update_rts_state(self) -> None:
+                pass
+
+            def _update_dtr_state(self) -> None:
+                pass
+
+        def bridge() -> None:
+            line = PtyLine(tty_path, timeout=0.02)
+            try:
+                while True:
+                    ready, _, _ = select.select([server, self._stop_r], [], [])
+                    if self._stop_r in ready:
+                        return
+                    conn, _ = server.accept()
+                    with conn:
+                        self._bridge_one(line, conn, serial.rfc2217.PortManager)
+            finally:
+                line.close()
+
+        threading.Thread(target=bridge, name="lms200-rfc2217", daemon=True).start()
+        self.url = url
+        return url
+
+    def _bridge_one(self, line: Any, conn: socket.socket, manager_cls: Any) -> None:
+        """Carry one RFC 2217 client's bytes to the pty and back until it disconnects."""
+        conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+
+        class _Writer:
+            def write(self, data: bytes) -> None:
+                with contextlib.suppress(OSError):
+                    conn.sendall(data)
+
+        manager = manager_cls(line, _Writer())
+        done = threading.Event()
+
+        def to_client() -> None:
+            while not done.is_set():
+                try:
+                    data = line.read(line.in_waiting or 1)
+                except OSError:  # a purge raced the read: the pty itself is still there
+                    continue
+                try:
+                    if data:
+                        conn.sendall(b"".join(manager.escape(data)))
+                except OSError:
+                    return
+
+        reader = threading.Thread(target=to_client, daemon=True)
+        reader.start()
+        try:
+            while True:
+                ready, _, _ = select.select([conn, self._stop_r], [], [])
+                if self._stop_r in ready:
+                    return
+                data = conn.recv(4096)
+                if not data:
+                    return
+                line.write(b"".join(manager.filter(data)))
+        except OSError:
+            return
+        finally:
+            done.set()
+            reader.join(timeout=1.0)
+
     def _start(self, first: Callable[[], _Link | None],
                reconnect: Callable[[], _Link | None] | None) -> None:
         if self._thread is not None:
@@ -200,8 +281,11 @@ class Emulator:
                         device.drop_partial()
                     last_rx = wall
                     now = self.now()
-                    device.transmit(now, link.host_baud())  # bring the line up to date
-                    device.receive(data, now, link.host_baud())
+                    baud = link.host_baud()
+                    out = device.transmit(now, baud)  # the line up to the moment of arrival
+                    device.receive(data, now, baud)
+                if out and not self._write(link.fd, out):
+                    return False
 
     @staticmethod
     def _write(fd: int, data: bytes) -> bool:

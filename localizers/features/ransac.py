@@ -9,8 +9,10 @@
    extent of ``Pc`` along it.
 6. If the density and ``|Pc|`` reach ``min_density`` and ``min_points``, ``Pc`` leaves
    ``Pn`` and the line is a feature; otherwise step 2 repeats. As in the thesis the number
-   of tries is fixed (``max_tries``) rather than estimated; when every try fails the
-   extraction stops.
+   of tries per line is fixed (``max_tries``) rather than estimated: all of them are made
+   and, as in Fischler and Bolles's RANSAC, the passing line with the largest ``Pc`` wins
+   (the thesis does not say which passing try it keeps); when none passes the extraction
+   stops.
 7. It repeats until fewer than ``min_remaining`` points are left in ``Pn``.
 
 Every random draw comes from the caller's ``numpy.random.Generator``.
@@ -27,7 +29,7 @@ from numpy.typing import NDArray
 
 from corridor_env.config import require_positive
 from localizers.features.neighbours import neighbour_counts
-from localizers.features.segment import LineSegment, fitted_segment
+from localizers.features.segment import LineSegment, fit_line, fitted_segment
 
 __all__ = ["RansacParams", "ransac_lines"]
 
@@ -39,8 +41,11 @@ class RansacParams:
     density a line needs (eq. 4.1). ``max_tries``: random lines tried per feature.
     ``min_remaining``: stop when fewer points are left (0: use ``min_points``).
     ``outlier_radius`` [m] and ``outlier_neighbours``: step 1's outlier test.
-    ``refit``: represent ``Pc`` by its total least squares line instead of the line
-    through the two random points."""
+    ``max_gap`` [m]: ``Pc`` is cut where consecutive points along the line are farther apart
+    and its most populated stretch is the feature, so collinear walls on both sides of an
+    opening are two features (inf: the thesis's single line).
+    ``refit``: take ``Pc`` again as the points near its total least squares line and
+    represent it by that line, instead of by the line through the two random points."""
 
     threshold: float = 0.05
     min_points: int = 20
@@ -49,10 +54,13 @@ class RansacParams:
     min_remaining: int = 0
     outlier_radius: float = 0.3
     outlier_neighbours: int = 1
+    max_gap: float = 1.0
     refit: bool = True
 
     def __post_init__(self) -> None:
         require_positive(self, "threshold", "min_density", "outlier_radius")
+        if not self.max_gap > 0.0:
+            raise ValueError(f"RansacParams.max_gap must be > 0 (inf: no cut), got {self.max_gap!r}")
         for name in ("min_points", "max_tries", "min_remaining", "outlier_neighbours"):
             value = getattr(self, name)
             if not isinstance(value, int | np.integer) or isinstance(value, bool) or value < 0:
@@ -63,11 +71,10 @@ class RansacParams:
             raise ValueError(f"RansacParams.max_tries must be >= 1, got {self.max_tries!r}")
 
 
-# Hand-written kernel: the thesis stops at the first random line that passes, so the tries
-# run in order with an early exit; numpy would evaluate every try of the batch (~10x slower
-# per feature in profiling).
+# Hand-written kernel: every try counts its inliers and extent over all points; in numpy
+# that is a (tries, points) temporary per feature, about 10x slower in profiling.
 @numba.njit(cache=True)
-def _first_passing_line(
+def _best_line(
     x: NDArray[np.float64],
     y: NDArray[np.float64],
     pairs: NDArray[np.intp],
@@ -76,6 +83,7 @@ def _first_passing_line(
     min_density: float,
 ) -> int:
     n = x.size
+    best, best_count = -1, 0
     for t in range(pairs.shape[0]):
         i, j = pairs[t, 0], pairs[t, 1]
         dx, dy = x[j] - x[i], y[j] - y[i]
@@ -92,9 +100,25 @@ def _first_passing_line(
                 s = ux * px + uy * py
                 lo = min(lo, s)
                 hi = max(hi, s)
-        if count >= min_points and count / max(hi - lo, 1e-12) >= min_density:
-            return t
-    return -1
+        if (count >= min_points and count / max(hi - lo, 1e-12) >= min_density
+                and count > best_count):
+            best, best_count = t, count
+    return best
+
+
+def _largest_run(points: NDArray[np.float64], inliers: NDArray[np.bool_], max_gap: float
+                 ) -> NDArray[np.bool_]:
+    """The inliers of the longest-populated stretch of the line without a gap > max_gap."""
+    idx = np.flatnonzero(inliers)
+    centre, u = fit_line(points[idx])
+    s = (points[idx] - centre) @ u
+    order = np.argsort(s, kind="stable")
+    cuts = np.flatnonzero(np.diff(s[order]) > max_gap) + 1
+    runs = np.split(order, cuts)
+    best = max(runs, key=len)
+    out = np.zeros_like(inliers)
+    out[idx[best]] = True
+    return out
 
 
 def ransac_lines(
@@ -118,30 +142,43 @@ def ransac_lines(
     pn, bn = p[keep], idx[keep]
     stop_below = max(params.min_remaining or params.min_points, 2)
     segments = []
+    rejected = 0
     while len(pn) >= stop_below:
         n = len(pn)
         first = rng.integers(0, n, size=params.max_tries)
         second = (first + rng.integers(1, n, size=params.max_tries)) % n  # a different point
         pairs = np.column_stack((first, second))
         x, y = np.ascontiguousarray(pn[:, 0]), np.ascontiguousarray(pn[:, 1])
-        t = _first_passing_line(x, y, pairs, params.threshold, params.min_points,
-                                params.min_density)
+        t = _best_line(x, y, pairs, params.threshold, params.min_points, params.min_density)
         if t < 0:
             break
         a, b = pn[pairs[t, 0]], pn[pairs[t, 1]]
         u = (b - a) / math.hypot(*(b - a))
         rel = pn - a
         inliers = np.abs(u[0] * rel[:, 1] - u[1] * rel[:, 0]) < params.threshold
+        if params.refit:  # Pc taken again around its own least squares line
+            centre, v = fit_line(pn[inliers])
+            rel_fit = pn - centre
+            again = np.abs(v[0] * rel_fit[:, 1] - v[1] * rel_fit[:, 0]) < params.threshold
+            if again.sum() >= params.min_points:
+                inliers = again
+        if math.isfinite(params.max_gap):
+            inliers = _largest_run(pn, inliers, params.max_gap)
+            if inliers.sum() < params.min_points:
+                rejected += 1
+                if rejected > params.max_tries:
+                    break
+                continue
         pc, bc = pn[inliers], bn[inliers]
         order = np.argsort(bc, kind="stable")
         pc, bc = pc[order], bc[order]
         if params.refit:
             segments.append(fitted_segment(pc, int(bc[0]), int(bc[-1])))
         else:
-            s = rel[inliers][order] @ u
+            if (pc[-1] - pc[0]) @ u < 0.0:  # directed in beam order
+                u = -u
+            s = (pc - a) @ u
             lo, hi = a + s.min() * u, a + s.max() * u
-            if lo[0] * hi[1] - lo[1] * hi[0] < 0.0:
-                lo, hi = hi, lo
             segments.append(LineSegment(lo[0], lo[1], hi[0], hi[1], len(pc), int(bc[0]),
                                         int(bc[-1])))
         pn, bn = pn[~inliers], bn[~inliers]

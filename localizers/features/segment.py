@@ -1,7 +1,7 @@
 """The line segment feature shared by the split & merge and RANSAC localizers.
 
 A `LineSegment` is directed: it runs from ``start`` to ``end`` in the order the scanner
-sweeps (counter-clockwise as seen from the sensor, REP-103 frame, x forward, y left). The
+sweeps its beams (counter-clockwise, REP-103 frame, x forward, y left). The
 direction is a property of the wall and the side it is seen from, not of the robot's
 pose, so the same wall gives segments of the same direction in consecutive scans and the
 difference of their directions is the robot's rotation.
@@ -91,12 +91,12 @@ def fitted_segment(points: NDArray[np.float64], first: int, last: int,
                    fit: NDArray[np.float64] | None = None) -> LineSegment:
     """The segment that best fits ``points`` (in beam order): the total least squares line
     through ``fit`` (default: all of ``points``), cut at the projections of the extreme
-    points and directed counter-clockwise."""
+    points and directed in beam order (from the first point's end to the last's)."""
     centre, u = fit_line(points if fit is None else fit)
+    if (points[-1] - points[0]) @ u < 0.0:
+        u = -u
     s = (points - centre) @ u
     a, b = centre + s.min() * u, centre + s.max() * u
-    if a[0] * b[1] - a[1] * b[0] < 0.0:  # sweep order: counter-clockwise seen from the sensor
-        a, b = b, a
     return LineSegment(a[0], a[1], b[0], b[1], len(points), first, last)
 
 

@@ -80,6 +80,8 @@ def test_ok_share_and_timing():
     assert metrics.ok_false_share(np.array([True, False, False, True])) == 0.5
     t = metrics.timing_stats(np.arange(101, dtype=float))
     assert t == {"update_median_s": 50.0, "update_p99_s": 99.0}
+    assert math.isnan(metrics.ok_false_share(np.array([], dtype=bool)))  # no updates
+    assert all(math.isnan(v) for v in metrics.timing_stats([]).values())
 
 
 @pytest.mark.parametrize("est,true", [

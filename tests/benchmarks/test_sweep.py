@@ -182,7 +182,7 @@ def test_check_confirms_and_detects_tampering(tmp_path, capsys):
 def test_check_sample_is_spread_and_needs_records(tmp_path):
     run_sweep(dead_reckoning_task, configs(5), CommonOptions(out=tmp_path))
     assert len(check_records(tmp_path, 2)) == 2
-    with pytest.raises(ValueError, match="no records folder"):
+    with pytest.raises(ValueError, match="no such folder"):
         CommonOptions(check=tmp_path / "nothing")
     (tmp_path / "empty" / "records").mkdir(parents=True)
     with pytest.raises(ValueError, match="no records"):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import time
 import tty
 
 import numpy as np
@@ -13,6 +14,7 @@ from hardware.lms200 import protocol as p
 from hardware.lms200.device import DeviceConfig, Faults
 from hardware.lms200.driver import (
     LMS200,
+    NakError,
     NoAnswerError,
     PortBusyError,
     WrongDeviceError,
@@ -51,7 +53,9 @@ def test_every_baud_streaming_and_polling(baud, streaming):
         with LMS200(url, baud=baud, streaming=streaming, **QUICK) as lms:
             assert lms.baud == baud and emu.device.baud == baud
             assert lms.type_string == "LMS200;301063;V02.10"
+            before = time.time()
             scans = [lms.read_scan() for _ in range(4)]
+            assert before - 1.0 < scans[0].stamp and scans[-1].stamp <= time.time()
             for s in scans:
                 assert_intact(s)
                 assert s.range_max == pytest.approx(8.182)
@@ -126,7 +130,7 @@ FAULTS = {
     "power_up_message": Faults(power_up=True, power_up_delay=0.02),
     "reset_mid_stream": Faults(reset_after_scans=3),
     "streaming_at_other_baud": Faults(streaming_baud=500000),
-    "link_goes_away": Faults(link_drop_after_scans=3, link_down_s=0.3),
+    "link_goes_away": Faults(link_drop_after_scans=3, link_down_s=0.6),
 }
 
 
@@ -193,3 +197,68 @@ def test_bad_options_are_named():
         LMS200("/dev/null", angle=180, resolution=25)
     with pytest.raises(ValueError, match="no field"):
         LMS200("/dev/null", speed=3)
+    with pytest.raises(ValueError, match="inter_byte_timeout"):
+        LMS200("/dev/null", inter_byte_timeout=0.005)
+
+
+@pytest.mark.filterwarnings("ignore::DeprecationWarning")  # inside pyserial's rfc2217 client
+def test_rfc2217_server_with_baud_tracking():
+    """rfc2217:// carries the host's baud to the emulator's pty: a unit left streaming at
+    38 400 is found, stopped and moved to 19 200 as on a real line."""
+    with Emulator(counting_source(), faults=Faults(streaming_baud=38400),
+                  config=EmulatorConfig(time_scale=5.0)) as emu:
+        url = emu.serve_rfc2217()
+        assert url.startswith("rfc2217://127.0.0.1:")
+        with LMS200(url, baud=19200, **QUICK) as lms:
+            for _ in range(3):
+                assert_intact(lms.read_scan())
+            assert emu.device.baud == 19200
+        assert emu.stats.garbled_bytes > 0  # the 9600 probe heard the 38 400 stream as noise
+        assert emu.device.baud == 9600
+
+
+def test_naks_are_retried_and_reported():
+    with Emulator(counting_source(), faults=Faults(nak_rate=0.3), config=FAST,
+                  rng=np.random.default_rng(3)) as emu:
+        url = emu.serve_pty()
+        with LMS200(url, streaming=False, **QUICK) as lms:
+            for _ in range(10):
+                assert_intact(lms.read_scan())
+            assert 0 < lms.stats.naks <= emu.stats.naks
+            emu.device.faults = Faults(nak_rate=1.0)  # now every command meets noise
+            with pytest.raises(NakError, match="NAK to all 3 tries of command 31h"):
+                lms.status()
+            emu.device.faults = Faults()
+    with Emulator(counting_source(), faults=Faults(nak_rate=1.0), config=FAST) as emu:
+        with pytest.raises(NoAnswerError, match="at any baud"):
+            LMS200(emu.serve_pty(), **QUICK)  # NAK at every rate: nobody to talk to
+
+
+def test_power_up_message_is_skipped_while_running():
+    with Emulator(counting_source(), faults=Faults(power_up=True, power_up_delay=40.0),
+                  config=FAST) as emu:
+        with LMS200(emu.serve_pty(), baud=9600, streaming=False, **QUICK) as lms:
+            for _ in range(1000):
+                assert_intact(lms.read_scan())
+                if lms.stats.power_up_messages:
+                    break
+            assert lms.stats.power_up_messages == 1
+
+
+def test_log_replay_through_the_device(tmp_path):
+    from hardware.lms200.emulator import log_source
+    from hardware.logs import CarmenWriter
+
+    rng = np.random.default_rng(5)
+    rows = np.round(rng.uniform(0.5, 7.5, (4, 180)), 3)
+    path = tmp_path / "in.clf"
+    with CarmenWriter(path) as w:
+        for k, r in enumerate(rows):
+            w.write_ranges(r, Pose2D(), 100.0 + k)
+    with Emulator(log_source(path, loop=False), config=FAST) as emu:
+        with LMS200(emu.serve_pty(), streaming=False, **QUICK) as lms:
+            scans = [lms.read_scan() for _ in range(4)]
+    got = np.array([s.ranges[:180] for s in scans])
+    assert np.all(np.isnan([s.ranges[180] for s in scans]))  # +90 deg: not in the log
+    # the poll order is the log order; the start-up's probes took no scans
+    np.testing.assert_allclose(got, rows, atol=1e-9)

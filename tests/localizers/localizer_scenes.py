@@ -85,3 +85,18 @@ def cast(walls: NDArray[np.float64], pose: Pose2D, *, n_beams: int = 181,
     r[r > range_max] = np.inf
     return Scan(ranges=r, angle_min=-fov / 2, angle_increment=increment, range_min=0.0,
                 range_max=range_max, stamp=stamp)
+
+
+def person(x: float, y: float, radius: float = 0.2, sides: int = 8) -> NDArray[np.float64]:
+    """A person (or any round obstacle) as a closed polygon of ``sides`` segments."""
+    a = np.linspace(0.0, 2.0 * math.pi, sides + 1)
+    ring = np.column_stack((x + radius * np.cos(a), y + radius * np.sin(a)))
+    return np.column_stack((ring[:-1], ring[1:]))
+
+
+def office_corridor() -> NDArray[np.float64]:
+    """The thesis-like corridor of the tests: 20 m by 2.4 m, door niches on both sides,
+    closed at both ends."""
+    return corridor(length=20.0, width=2.4,
+                    doors=((3.0, "left"), (6.0, "right"), (9.0, "left"), (12.0, "right"),
+                           (15.0, "left")))

@@ -129,8 +129,9 @@ def test_force_is_recomputed_from_each_scan(world):
 def test_laser_mount_moves_the_obstacle_points():
     scan = Scan(ranges=np.where(np.arange(181) == 90, 0.5, np.inf), angle_min=-math.pi / 2,
                 angle_increment=math.pi / 180, range_max=8.0)
-    centred = planners.make("potential_field", eta=0.01, zeta=1e-3, robot_radius=0.0)
-    mounted = planners.make("potential_field", eta=0.01, zeta=1e-3, robot_radius=0.0,
+    centred = planners.make("potential_field", eta=0.01, zeta=1e-3, robot_radius=0.0,
+                            q_star=1.0)
+    mounted = planners.make("potential_field", eta=0.01, zeta=1e-3, robot_radius=0.0, q_star=1.0,
                             laser_mount=(0.2, 0.0, 0.0))
     for p in (centred, mounted):
         p.reset((5.0, 0.0))
@@ -201,3 +202,20 @@ def test_navigation_function_goes_around_a_wall_without_cutting_corners():
     path = descend(dist, 4, 0)
     assert (0, 2) in {tuple(c) for c in path}  # through the gap
     assert not blocked[path[:, 0], path[:, 1]].any()
+
+
+def test_progress_monitor_names_each_symptom():
+    from planners.progress import ProgressMonitor
+
+    steady = ProgressMonitor(window=10, min_progress=0.1, max_reversals=4)
+    assert all(steady.update(10.0 - 0.05 * k, (1.0, 0.0)) == "" for k in range(100))
+    stalled = ProgressMonitor(window=10, min_progress=0.1, max_reversals=4)
+    reasons = [stalled.update(5.0 + 0.01 * (k % 2), (1.0, 0.0)) for k in range(11)]
+    assert reasons[:10] == [""] * 10 and reasons[10].startswith("no progress")
+    shaking = ProgressMonitor(window=10, min_progress=0.1, max_reversals=4)
+    reasons = [shaking.update(5.0 - 0.2 * k, (1.0 if k % 2 else -1.0, 0.0)) for k in range(5)]
+    assert reasons[:4] == [""] * 4 and reasons[4].startswith("oscillation: 4 direction reversals")
+    # reversals that fall out of the window are forgotten
+    sparse = ProgressMonitor(window=4, min_progress=0.1, max_reversals=3)
+    dirs = [(1.0, 0.0), (-1.0, 0.0), (-1.0, 0.0), (-1.0, 0.0), (-1.0, 0.0), (1.0, 0.0)]
+    assert all(sparse.update(9.0 - k, d) == "" for k, d in enumerate(dirs * 3))

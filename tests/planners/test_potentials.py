@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
@@ -40,17 +41,19 @@ def test_attractive_gradients_match_finite_differences(x, y, gx, gy, zeta, d_sta
 
 
 @given(st.lists(st.tuples(coord, coord), min_size=1, max_size=12), coord, coord,
-       st.floats(0.01, 1.0), st.floats(0.5, 3.0), st.booleans())
-def test_repulsive_gradient_matches_finite_differences(pts, x, y, eta, q_star, nearest):
+       st.floats(0.01, 1.0), st.floats(0.5, 3.0), st.booleans(), st.sampled_from([0.0, 0.3]))
+def test_repulsive_gradient_matches_finite_differences(pts, x, y, eta, q_star, nearest, radius):
     points, q = np.array(pts), np.array([x, y])
-    d = np.hypot(points[:, 0] - x, points[:, 1] - y)
+    norm = np.hypot(points[:, 0] - x, points[:, 1] - y)
+    d = norm - radius
     assume(d.min() > 0.05)
     assume(np.all(np.abs(d - q_star) > 1e-3))  # the gradient is continuous there, not smooth
     if nearest:
-        others = np.sort(d)
+        others = np.sort(norm)
         assume(len(others) == 1 or others[1] - others[0] > 1e-3)  # a unique nearest point
-    expected = numeric_gradient(lambda p: pot.repulsive_potential(p, points, eta, q_star, nearest), q)
-    got = pot.repulsive_gradient(q, points, eta, q_star, nearest)
+    expected = numeric_gradient(
+        lambda p: pot.repulsive_potential(p, points, eta, q_star, nearest, radius), q)
+    got = pot.repulsive_gradient(q, points, eta, q_star, nearest, radius)
     np.testing.assert_allclose(got, expected, rtol=1e-4, atol=1e-7 * max(1.0, np.abs(expected).max()))
 
 
@@ -101,6 +104,16 @@ def test_far_points_add_nothing_to_near_ones():
     assert pot.repulsive_potential(q, both, 0.7, 1.0, False) == pot.repulsive_potential(q, near, 0.7, 1.0, False)
     np.testing.assert_array_equal(pot.repulsive_gradient(q, both, 0.7, 1.0, False),
                                   pot.repulsive_gradient(q, near, 0.7, 1.0, False))
+
+
+def test_robot_radius_moves_the_contact_to_the_disc():
+    point = np.array([[1.0, 0.0]])
+    # D = 1.0 - 0.4 = 0.6: the same as a point robot 0.6 m away
+    assert pot.repulsive_potential(np.zeros(2), point, 1.0, 1.0, True, 0.4) == pytest.approx(
+        pot.repulsive_potential(np.array([0.4, 0.0]), point, 1.0, 1.0, True, 0.0))
+    assert pot.repulsive_potential(np.array([0.65, 0.0]), point, 1.0, 1.0, True, 0.4) == np.inf
+    inside = pot.repulsive_gradient(np.array([0.65, 0.0]), point, 1.0, 1.0, True, 0.4)
+    assert inside[0] > 1e5 and inside[1] == 0.0  # a very hard push out (-grad points to -x)
 
 
 def test_repulsion_pushes_away_and_grows_toward_the_obstacle():

@@ -44,12 +44,12 @@ def _ray_cast(segments: np.ndarray, pose: Pose2D, n_beams: int = 181,
                 range_max=max_range)
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def ray_cast():
     return _ray_cast
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def room() -> np.ndarray:
     """An irregular room (10 m x 6 m with an alcove) and two boxes: every direction
     is observable."""
@@ -58,4 +58,6 @@ def room() -> np.ndarray:
     for cx, cy, h in ((4.0, -1.0, 0.4), (1.0, 1.5, 0.3)):
         box = [(cx - h, cy - h), (cx + h, cy - h), (cx + h, cy + h), (cx - h, cy + h)]
         segs += [(*box[i], *box[(i + 1) % 4]) for i in range(4)]
-    return np.array(segs, dtype=np.float64)
+    arr = np.array(segs, dtype=np.float64)
+    arr.flags.writeable = False
+    return arr

@@ -87,10 +87,10 @@ def test_writer_reader_round_trip(rec):
         w.write_ranges(np.array(r), pose, t + 1e-4)
     log = parse_carmen(buffer.getvalue())
     assert len(log.laser) == len(log.odom) == len(ranges)
+    scans = [item.scan for item in log.replay()]
     for i, (r, pose, t) in enumerate(zip(ranges, poses, stamps, strict=True)):
         r = np.array(r)
-        got = log.replay().__next__() if i == 0 else None
-        scan = [item.scan for item in log.replay()][i]
+        scan = scans[i]
         finite = np.isfinite(r)
         np.testing.assert_allclose(scan.ranges[finite], r[finite], atol=5.1e-4)
         assert np.all(np.isposinf(scan.ranges[np.isnan(r) | np.isposinf(r)]))
@@ -98,7 +98,6 @@ def test_writer_reader_round_trip(rec):
         np.testing.assert_allclose(log.odom.pose[i], pose.as_array(), atol=6e-7)
         assert log.laser.stamp[i] == pytest.approx(t + 1e-4, abs=1e-6)
         assert log.laser.host[i] == "robot1"
-        del got
     assert log.laser.logger_stamp[0] == pytest.approx(1e-4, abs=1e-6)
 
 

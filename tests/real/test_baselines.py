@@ -1,0 +1,145 @@
+"""The odometry and ICP baselines: exact integration, known transforms, robustness."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+import localizers
+from benchmarks.real_data import replay_localizer
+from benchmarks.relations import score_relations
+from corridor_env.geometry import Pose2D, Scan
+from hardware.logs import read_carmen, read_relations
+
+ICP_CONFIGS = [
+    {},
+    {"submap_scans": 5, "keyframe_distance_m": 0.1, "keyframe_angle_rad": 0.05},
+    {"reference": "map", "keyframe_distance_m": 0.1, "keyframe_angle_rad": 0.05},
+]
+
+increments = st.builds(Pose2D, st.floats(-0.5, 0.5), st.floats(-0.5, 0.5), st.floats(-3.0, 3.0))
+
+
+def _empty_scan(n: int = 181, value: float = math.inf) -> Scan:
+    return Scan(ranges=np.full(n, value), angle_min=-math.pi / 2, angle_increment=math.pi / 180)
+
+
+@given(st.lists(increments, min_size=1, max_size=30))
+def test_odometry_integrates_exactly(steps):
+    loc = localizers.make("odometry")
+    start = Pose2D(1.0, -2.0, 0.3)
+    scan = _empty_scan()
+    loc.reset(scan, start)
+    expected = start
+    for d in steps:
+        expected = expected.compose(d)
+        est = loc.update(scan, d)
+        assert est.ok and est.pose == expected
+
+
+def test_odometry_without_increment_says_so():
+    loc = localizers.make("odometry")
+    loc.reset(_empty_scan(), Pose2D(1, 2, 3))
+    est = loc.update(_empty_scan())
+    assert not est.ok and "no odometry" in est.reason and est.pose == Pose2D(1, 2, 3)
+    with pytest.raises(ValueError, match="no field"):
+        localizers.make("odometry", gain=2)
+
+
+@pytest.mark.parametrize("params", ICP_CONFIGS)
+@given(dx=st.floats(-0.3, 0.3), dy=st.floats(-0.3, 0.3), dth=st.floats(-0.2, 0.2),
+       ex=st.floats(-0.05, 0.05), eth=st.floats(-0.05, 0.05))
+def test_icp_recovers_a_known_transform(params, ray_cast, room, dx, dy, dth, ex, eth):
+    start = Pose2D(0.5, -0.4, 0.2)
+    motion = Pose2D(dx, dy, dth)
+    truth = start.compose(motion)
+    loc = localizers.make("icp", **params)
+    loc.reset(ray_cast(room, start), start)
+    odom = Pose2D(dx + ex, dy - ex, dth + eth)  # a wrong increment: the scan must correct it
+    est = loc.update(ray_cast(room, truth), odom)
+    assert est.ok, est.reason
+    assert est.pose.distance_to(truth) < 5e-3
+    assert abs(est.pose.theta - truth.theta) < math.radians(0.2)
+
+
+def test_icp_tracks_a_run_without_odometry(ray_cast, room):
+    loc = localizers.make("icp", submap_scans=10, keyframe_distance_m=0.1)
+    pose = Pose2D(-1.0, -1.0, 0.0)
+    loc.reset(ray_cast(room, pose), pose)
+    for k in range(40):
+        pose = pose.compose(Pose2D(0.1, 0.0, 0.04 if k >= 20 else 0.0))
+        est = loc.update(ray_cast(room, pose))
+        assert est.ok, est.reason
+    assert est.pose.distance_to(pose) < 1e-2 and abs(est.pose.theta - pose.theta) < 2e-3
+
+
+def test_icp_is_deterministic(ray_cast, room):
+    def run() -> list[Pose2D]:
+        loc = localizers.make("icp", reference="map", keyframe_distance_m=0.05)
+        pose = Pose2D()
+        loc.reset(ray_cast(room, pose), pose)
+        out = []
+        for _ in range(10):
+            pose = pose.compose(Pose2D(0.08, 0.01, 0.03))
+            out.append(loc.update(ray_cast(room, pose), Pose2D(0.07, 0.0, 0.02)).pose)
+        return out
+
+    assert run() == run()
+
+
+@pytest.mark.parametrize("params", ICP_CONFIGS)
+def test_icp_uninformative_scans_are_ok_false_never_raise(params, ray_cast, room):
+    loc = localizers.make("icp", **params)
+    loc.reset(ray_cast(room, Pose2D()), Pose2D())
+    odom = Pose2D(0.1, 0.0, 0.05)
+    for bad, words in ((_empty_scan(), "valid beams"), (_empty_scan(value=math.nan), "valid beams"),
+                       (_empty_scan(value=-math.inf), "valid beams")):
+        before = loc.pose
+        est = loc.update(bad, odom)
+        assert not est.ok and words in est.reason
+        assert est.pose == before.compose(odom)
+    # half the beams NaN: still enough to match
+    ranges = np.array(ray_cast(room, loc.pose).ranges)
+    ranges[::2] = np.nan
+    est = loc.update(ray_cast(room, loc.pose).replace(ranges=ranges), Pose2D())
+    assert est.ok, est.reason
+    with pytest.raises(ValueError, match="geometry changed"):
+        loc.update(_empty_scan(n=180), odom)
+
+
+def test_icp_one_wall_leaves_the_along_wall_direction_to_odometry(ray_cast):
+    wall = np.array([[-60.0, 2.0, 60.0, 2.0]])
+    loc = localizers.make("icp")
+    loc.reset(ray_cast(wall, Pose2D()), Pose2D())
+    truth = Pose2D(0.3, 0.2, 0.05)
+    odom = Pose2D(0.25, 0.15, 0.02)
+    est = loc.update(ray_cast(wall, truth), odom)
+    assert not est.ok and est.unobservable == ("x",) and "x unobservable" in est.reason
+    assert est.pose.y == pytest.approx(truth.y, abs=5e-3)
+    assert est.pose.theta == pytest.approx(truth.theta, abs=2e-3)
+    assert est.pose.x == pytest.approx(odom.x, abs=0.03)
+
+
+def test_icp_parameters_are_validated():
+    for bad, field in (({"submap_scans": 0}, "submap_scans"), ({"kernel_m": -1}, "kernel_m"),
+                       ({"reference": "graph"}, "reference"),
+                       ({"gate_start_m": 0.1, "gate_end_m": 0.2}, "gate_end_m")):
+        with pytest.raises(ValueError, match=field):
+            localizers.make("icp", **bad)
+
+
+@pytest.mark.parametrize("params", ICP_CONFIGS)
+def test_icp_on_intel_excerpt_agrees_with_ground_truth(params, excerpt_log, excerpt_relations):
+    log = read_carmen(excerpt_log)
+    rel = read_relations(excerpt_relations)
+    poses, ok, _ = replay_localizer(localizers.make("icp", **params), log.laser,
+                                    log.laser.odom_pose)
+    score = score_relations(log.laser.stamp, poses, rel)
+    odometry = score_relations(log.laser.stamp, log.laser.odom_pose, rel)
+    assert ok.all()
+    assert score.trans.mean < 0.025 and score.trans.max < 0.05
+    assert score.rot_deg.mean < 0.4 < odometry.rot_deg.mean  # odometry: 1.29 deg
