@@ -17,6 +17,9 @@ down afterwards; a Ray session already started by the caller is used as it is.
 from __future__ import annotations
 
 import multiprocessing
+import os
+import threading
+import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from pathlib import Path
@@ -73,12 +76,34 @@ def _call(task: Task, index: int, config: dict[str, Any], root: str) -> dict[str
         raise TaskError(index, config, exc) from exc
 
 
+PARENT_POLL_S = 1.0
+"""How often a worker process checks that the sweep's process still exists [s]."""
+
+
+def _exit_with_parent(parent_pid: int) -> None:
+    """Worker initializer: leave when the sweep's process is gone (killed, not shut down),
+    so that no orphaned worker keeps a core busy."""
+
+    def watch() -> None:
+        while True:
+            time.sleep(PARENT_POLL_S)
+            try:
+                os.kill(parent_pid, 0)
+            except ProcessLookupError:
+                os._exit(1)
+            except PermissionError:  # exists, owned by someone else: not ours to judge
+                pass
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
 def _run_processes(
     task: Task, configs: list[dict[str, Any]], root: str, jobs: int
 ) -> Iterator[tuple[int, dict[str, Any]]]:
     # forkserver: safe when the parent holds threads (numba, Ray), cheaper than spawn.
     context = multiprocessing.get_context("forkserver")
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=_exit_with_parent,
+                             initargs=(os.getpid(),)) as pool:
         pending: dict[Future[dict[str, Any]], int] = {
             pool.submit(task, config, root): i for i, config in enumerate(configs)
         }

@@ -6,6 +6,9 @@ them (from the odometry stored in each laser message) and its estimates are chai
 a pose at every scan. The table gives the translational [m] and rotational [deg] relation
 errors over all relations and over those at most 10 s apart (local accuracy, free of the
 drift that long loop-closing relations measure), beside raw odometry and the paper's rows.
+A SLAM-type localizer that refines its past (``refined_trajectory()``, e.g. ``icp_graph``)
+is scored on its final trajectory, as the paper scores SLAM output; its online estimates'
+score is shown beside it ("online").
 
 Data: the Intel Research Lab log (recorded by Dirk Haehnel) and its relations, from the
 Freiburg SLAM-evaluation collection (CC BY); cite Kuemmerle et al. 2009 when using them.
@@ -33,6 +36,7 @@ from benchmarks.report import Column, format_table
 from benchmarks.sweep import run_check, run_sweep
 from corridor_env.geometry import Pose2D, relative_arrays
 from hardware.logs import CarmenLog, LaserMessages, read_carmen, read_relations, scan_of
+from localizers.icp_graph import ICPGraphLocalizer
 
 __all__ = ["add_arguments", "run", "replay_task", "replay_localizer", "parse_spec",
            "DEFAULT_DATA", "PAPER_ROWS", "ICP_VARIANTS"]
@@ -46,6 +50,9 @@ ICP_VARIANTS = (
 )
 """The stronger ICP configurations replayed beside the registered localizers by default:
 scan-to-submap (the last 20 keyframes) and scan-to-map (a persistent point map)."""
+
+if "icp_graph" not in localizers.available():  # until the registry lists it as a built-in
+    localizers.register("icp_graph", ICPGraphLocalizer)
 
 QUICK_SCANS = 1500
 """Scans replayed with ``--quick`` (the first ~5 minutes of the Intel log)."""
@@ -77,12 +84,13 @@ def parse_spec(spec: str) -> tuple[str, dict[str, Any]]:
     return name, params
 
 
-def replay_localizer(localizer: localizers.Localizer, laser: LaserMessages,
-                     odom: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def replay_localizer(localizer: localizers.Localizer, laser: LaserMessages, odom: np.ndarray,
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
     """Feed every scan of ``laser`` with the increments of ``odom`` (N, 3) to
-    ``localizer``; return the poses (N, 3) (starting at the first odometry pose), the
-    ok flags (N-1,) and the update times (N-1,) [s]. A localizer that refines its past
-    (a SLAM method with ``refined_trajectory()``) is scored on its final trajectory."""
+    ``localizer``; return the online poses (N, 3) (starting at the first odometry pose),
+    the ok flags (N-1,), the update times (N-1,) [s] and, for a localizer that refines its
+    past (a SLAM method with ``refined_trajectory()``), its final trajectory (N, 3), else
+    None."""
     n = len(laser)
     poses = np.empty((n, 3))
     poses[0] = odom[0]
@@ -95,10 +103,9 @@ def replay_localizer(localizer: localizers.Localizer, laser: LaserMessages,
         poses[i] = est.pose.as_array()
         ok[i - 1] = est.ok
         elapsed[i - 1] = est.elapsed_s
-    refined = getattr(localizer, "refined_trajectory", None)
-    if refined is not None:
-        poses = np.asarray(refined(), dtype=np.float64)
-    return poses, ok, elapsed
+    refine = getattr(localizer, "refined_trajectory", None)
+    refined = None if refine is None else np.asarray(refine(), dtype=np.float64)
+    return poses, ok, elapsed, refined
 
 
 def _load(config: dict[str, Any]) -> tuple[CarmenLog, Any]:
@@ -120,18 +127,21 @@ def replay_task(config: dict[str, Any], root: str) -> dict[str, Any]:
     log, relations = _load(config)
     odom = log.laser.odom_pose
     start = time.perf_counter()
+    refined = None
     if config["localizer"] == "raw odometry":
         poses, ok, elapsed = odom, np.ones(len(log.laser) - 1, dtype=bool), np.zeros(0)
     else:
         name, params = parse_spec(config["localizer"])
         try:
-            poses, ok, elapsed = replay_localizer(localizers.make(name, **params), log.laser,
-                                                  odom)
+            poses, ok, elapsed, refined = replay_localizer(localizers.make(name, **params),
+                                                           log.laser, odom)
         except Exception as exc:  # a broken localizer is reported, not fatal to the table
             return {"error": f"{type(exc).__name__}: {exc}", "scans": len(log.laser),
                     "relations": len(relations)}
     total = time.perf_counter() - start
-    score = score_relations(log.laser.stamp, poses, relations)
+    online = score_relations(log.laser.stamp, poses, relations)
+    score = online if refined is None else score_relations(log.laser.stamp, refined, relations)
+    poses = poses if refined is None else refined
     step = max(1, len(poses) // 2000)
     timing = {"total_s": total}
     if elapsed.size:
@@ -139,6 +149,8 @@ def replay_task(config: dict[str, Any], root: str) -> dict[str, Any]:
                    "update_p99_s": float(np.percentile(elapsed, 99))}
     return {
         "score": score.as_dict(),
+        "refined": refined is not None,
+        "online_score": online.as_dict(),
         "scans": len(log.laser),
         "relations": len(relations),
         "ok_false_share": float(1.0 - ok.mean()) if ok.size else 0.0,
@@ -173,9 +185,11 @@ def _row(label: str, record: dict[str, Any]) -> dict[str, Any]:
     s = r["score"]
     median = t.get("update_median_s")
     p99 = t.get("update_p99_s")
+    online = r["online_score"]["trans_m"]
     return {
-        "localizer": label,
+        "localizer": label + (" (refined)" if r["refined"] else ""),
         "trans": _fmt_pm(s["trans_m"]["mean"], s["trans_m"]["std"]),
+        "online": f"{online['mean']:.3f}",
         "max": f"{s['trans_m']['max']:.2f}",
         "rot": _fmt_pm(s["rot_deg"]["mean"], s["rot_deg"]["std"], digits=2),
         "short": _fmt_pm(s["trans_m_short"]["mean"], s["trans_m_short"]["std"], 100.0, 2),
@@ -189,6 +203,7 @@ def _row(label: str, record: dict[str, Any]) -> dict[str, Any]:
 COLUMNS = (
     Column("localizer", "localizer"),
     Column("trans all [m]", "trans"),
+    Column("online [m]", "online"),
     Column("max [m]", "max"),
     Column("rot all [deg]", "rot"),
     Column(f"trans <={SHORT_GAP_S:.0f}s [cm]", "short"),
@@ -203,7 +218,8 @@ def _summary(record: dict[str, Any]) -> dict[str, Any]:
     r = record["result"]
     if "error" in r:
         return {"key": record["key"], "error": r["error"]}
-    return {"key": record["key"], **r["score"], "ok_false_share": r["ok_false_share"],
+    return {"key": record["key"], **r["score"], "refined": r["refined"],
+            "online": r["online_score"], "ok_false_share": r["ok_false_share"],
             "timing": record.get("timing")}
 
 

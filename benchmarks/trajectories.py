@@ -158,8 +158,13 @@ class Trajectory:
         return traj
 
 
-def record_trajectory(scenario: str, seed: int, max_steps: int) -> Trajectory:
-    """Drive ``scenario`` from the env's reset with ``seed`` to its goal (or ``max_steps``)."""
+def record_trajectory(scenario: str, seed: int, max_steps: int) -> tuple[Trajectory, str]:
+    """Drive ``scenario`` from the env's reset with ``seed`` to its goal (or ``max_steps``).
+
+    Returns the trajectory and how the drive ended: ``"reached"``, ``"stuck"`` (the
+    planner found no way on), ``"collision"``, ``"time limit"`` (the env's) or
+    ``"max steps"``.
+    """
     import planners  # benchmarks may import planners; corridor_env never does
 
     env = gymnasium.make(corridor_env.ENV_ID, scenario=scenario)
@@ -175,17 +180,21 @@ def record_trajectory(scenario: str, seed: int, max_steps: int) -> Trajectory:
                                          max_wheel_speed=robot.max_wheel_speed,
                                          max_wheel_accel=robot.max_wheel_accel)
         steps = [info]
+        outcome = "max steps"
         for _ in range(int(max_steps)):
             cmd = planner.plan(info["pose"], info["scan"])
-            if cmd.reached:
+            if cmd.reached or cmd.stuck:
+                outcome = "reached" if cmd.reached else "stuck"
                 break
             action = np.asarray(controller.command(info["pose"], cmd), dtype=np.float32)
             _, _, terminated, truncated, info = env.step(action)
             steps.append(info)
             if terminated or truncated:
+                outcome = ("collision" if info["collision"] else "reached" if info["goal_reached"]
+                           else "time limit")
                 break
         first = steps[0]["scan"]
-        return Trajectory(
+        traj = Trajectory(
             ranges=np.array([s["scan"].ranges for s in steps]),
             angle_min=first.angle_min,
             angle_increment=first.angle_increment,
@@ -197,6 +206,7 @@ def record_trajectory(scenario: str, seed: int, max_steps: int) -> Trajectory:
             mount=mount.as_array(),
             walls=np.asarray(base.world.segments, dtype=np.float64).reshape(-1, 4),
         )
+        return traj, outcome
     finally:
         env.close()
 
@@ -206,13 +216,14 @@ def recording_task(config: dict[str, Any], root: str) -> dict[str, Any]:
 
     Config: ``scenario``, ``scenario_hash``, ``seed``, ``max_steps``. The result holds the
     content hash (so ``--check`` confirms the drive is reproduced bit for bit), the step
-    count and the distance travelled [m]; the sweep saves the trajectory itself as
-    `trajectory_file`.
+    count, the distance travelled [m] and how the drive ended; the sweep saves the
+    trajectory itself as `trajectory_file`.
     """
     require_same_scenario(config)
-    traj = record_trajectory(config["scenario"], config["seed"], config["max_steps"])
+    traj, outcome = record_trajectory(config["scenario"], config["seed"], config["max_steps"])
     return {
         "sha256": traj.content_hash(),
+        "outcome": outcome,
         "steps": len(traj),
         "distance_m": float(distance_travelled(traj.truth)[-1]),
         "files": {trajectory_file(config["scenario"], config["seed"]): traj},

@@ -21,7 +21,7 @@ from corridor_env.robot import Robot, RobotConfig, fits
 from corridor_env.scenarios import Layout, Scenario, load
 from corridor_env.world import World
 
-__all__ = ["CorridorEnv", "RewardConfig", "RESET_OPTIONS"]
+__all__ = ["CorridorEnv", "RewardConfig", "RESET_OPTIONS", "POSITION_BOUND", "single_spaces"]
 
 RESET_OPTIONS = ("scenario", "start", "goal")
 POSITION_BOUND = 1000.0
@@ -56,6 +56,25 @@ def _pose(value: Any, what: str) -> Pose2D:
         return Pose2D.from_array(value)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"reset option {what!r} must be a Pose2D or (x, y, theta): {exc}") from None
+
+
+def single_spaces(robot_config: RobotConfig, lasers: Sequence[LaserSource]
+                  ) -> tuple[spaces.Box, spaces.Dict]:
+    """The action and observation spaces of one robot with these lasers."""
+    v = robot_config.max_wheel_speed
+    b = POSITION_BOUND
+    scans = {
+        ("scan" if k == 0 else f"scan_{k}"): spaces.Box(
+            0.0, las.geometry.range_max, shape=(las.geometry.n_beams,), dtype=np.float32)
+        for k, las in enumerate(lasers)
+    }
+    observation = spaces.Dict({
+        **scans,
+        "odometry": spaces.Box(np.array([-b, -b, -np.pi], np.float32),
+                               np.array([b, b, np.pi], np.float32), dtype=np.float32),
+        "goal": spaces.Box(-b, b, shape=(2,), dtype=np.float32),
+    })
+    return spaces.Box(-v, v, shape=(2,), dtype=np.float32), observation
 
 
 class CorridorEnv(gymnasium.Env):
@@ -132,20 +151,7 @@ class CorridorEnv(gymnasium.Env):
         ]
         self.laser = self.lasers[0]
         self.scan_geometry: ScanGeometry = self.laser.geometry
-        v = self.robot_config.max_wheel_speed
-        self.action_space = spaces.Box(-v, v, shape=(2,), dtype=np.float32)
-        b = POSITION_BOUND
-        scans = {
-            ("scan" if k == 0 else f"scan_{k}"): spaces.Box(
-                0.0, las.geometry.range_max, shape=(las.geometry.n_beams,), dtype=np.float32)
-            for k, las in enumerate(self.lasers)
-        }
-        self.observation_space = spaces.Dict({
-            **scans,
-            "odometry": spaces.Box(np.array([-b, -b, -np.pi], np.float32),
-                                   np.array([b, b, np.pi], np.float32), dtype=np.float32),
-            "goal": spaces.Box(-b, b, shape=(2,), dtype=np.float32),
-        })
+        self.action_space, self.observation_space = single_spaces(self.robot_config, self.lasers)
         self.world: World | None = None
         self.robot: Robot | None = None
         self.odometry = Odometry(self.odometry_config, self.robot_config.wheel_radius,

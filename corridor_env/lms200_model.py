@@ -164,15 +164,15 @@ class SimulatedLMS200:
         self._mount = Pose2D(*c.mount)
         self.bias = np.zeros(c.n_beams)
         self._cos_grazing = math.cos(math.radians(c.grazing_angle_deg))
-        self._beam_c = np.cos(self._angles)
-        self._beam_s = np.sin(self._angles)
+        self.beam_cos = np.cos(self._angles)  # beam directions in the sensor frame
+        self.beam_sin = np.sin(self._angles)
         self._mount_c, self._mount_s = math.cos(self._mount.theta), math.sin(self._mount.theta)
         self._pose_buf = np.empty((4, 1))  # sensor x, y, cos, sin
         self._sensor_heading: float | NDArray[np.float64] = 0.0  # of the latest cast [rad]
         self._index = np.empty(c.n_beams, dtype=np.int64)
         self._noise = np.empty(c.n_beams)
         self._invalid = np.empty(c.n_beams, dtype=np.bool_)
-        self._cast_max = c.range_max + 1.0  # noise may pull a slightly farther hit in range
+        self.cast_range = c.range_max + 1.0  # [m] noise may pull a slightly farther hit in range
 
     @property
     def geometry(self) -> ScanGeometry:
@@ -213,7 +213,7 @@ class SimulatedLMS200:
             py = pose.y + vy * t + sth * m.x + cth * m.y
             self._sensor_heading = th + m.theta
             world.cast_beams(px, py, np.cos(self._sensor_heading), np.sin(self._sensor_heading),
-                             self._beam_c, self._beam_s, True, self._cast_max, r, self._index)
+                             self.beam_cos, self.beam_sin, True, self.cast_range, r, self._index)
         else:
             p = self._pose_buf
             p[0, 0] = pose.x + ct * m.x - st * m.y
@@ -221,19 +221,21 @@ class SimulatedLMS200:
             p[2, 0] = ct * self._mount_c - st * self._mount_s
             p[3, 0] = st * self._mount_c + ct * self._mount_s
             self._sensor_heading = pose.theta + m.theta
-            world.cast_beams(p[0], p[1], p[2], p[3], self._beam_c, self._beam_s, False,
-                             self._cast_max, r, self._index)
+            world.cast_beams(p[0], p[1], p[2], p[3], self.beam_cos, self.beam_sin, False,
+                             self.cast_range, r, self._index)
         return r, self._index
 
     def readings(self, ranges: NDArray[np.float64], index: NDArray[np.int64],
-                 heading: float | NDArray[np.float64], world, rng: np.random.Generator
+                 heading: float | NDArray[np.float64], world, rng: np.random.Generator,
+                 bias: NDArray[np.float64] | None = None,
                  ) -> tuple[NDArray[np.float64], NDArray[np.float32]]:
         """Turn exact distances (..., B) into LMS readings: REP-117 ranges (float64) and
         the env's bounded observation (float32, invalid -> ``range_max``).
 
         ``index`` are the hit segment indices and ``heading`` the sensor heading [rad]
         (broadcastable to the beams; used for the incidence of weak echoes). ``ranges``
-        may be modified (mixed pixels).
+        may be modified (mixed pixels). ``bias``: systematic offsets (B,) or one row per
+        scan (..., B); default this unit's `bias`.
         """
         c = self.config
         if c.mixed_pixel_probability > 0.0:
@@ -259,7 +261,8 @@ class SimulatedLMS200:
             invalid |= rng.random(ranges.shape) < c.dazzle_probability  # dazzle (1FFEh)
         r = np.empty(ranges.shape)  # fresh: callers keep it
         obs = np.empty(ranges.shape, dtype=np.float32)
-        _quantize(ranges.reshape(-1), self.bias, noise.reshape(-1), c.sigma, c.range_step,
+        offsets = self.bias if bias is None else np.ascontiguousarray(bias, dtype=np.float64)
+        _quantize(ranges.reshape(-1), offsets.reshape(-1), noise.reshape(-1), c.sigma, c.range_step,
                   c.range_max, invalid.reshape(-1), r.reshape(-1), obs.reshape(-1))
         return r, obs
 
@@ -289,11 +292,11 @@ class SimulatedLMS200:
 
 @njit(cache=True, error_model="numpy")
 def _quantize(true_r, bias, noise, sigma, step, range_max, invalid, out_r, out_obs):
-    """Readings from exact ranges: add the per-beam offset (``bias`` repeats every B
-    beams) and the noise, round to the range step, clamp at 0; no hit or beyond
+    """Readings from exact ranges: add the systematic offset (``bias`` repeats when it is
+    shorter than the readings) and the noise, round to the range step, clamp at 0; no hit or beyond
     ``range_max`` -> +inf, ``invalid`` -> nan; the observation reads ``range_max`` for
     both."""
-    n_beams = bias.shape[0]
+    n_bias = bias.shape[0]
     for i in range(true_r.shape[0]):
         t = true_r[i]
         if invalid[i]:
@@ -304,7 +307,7 @@ def _quantize(true_r, bias, noise, sigma, step, range_max, invalid, out_r, out_o
             out_r[i] = math.inf
             out_obs[i] = range_max
             continue
-        v = math.floor((t + bias[i % n_beams] + sigma * noise[i]) / step + 0.5) * step
+        v = math.floor((t + bias[i % n_bias] + sigma * noise[i]) / step + 0.5) * step
         if v < 0.0:
             v = 0.0
         if v > range_max:

@@ -3,7 +3,9 @@
 The thesis's three stages run in order every control step (thesis section 6: "this
 localization, path planning and path tracking algorithm should run in this order until
 the robot reaches the goal position"). The planner sees the localizer's estimate, never
-the ground truth; the truth is recorded beside it. The localizer starts from the true
+the ground truth; the truth is recorded beside it. (Only the explicit oracle
+``localizer="ground_truth"`` hands the planner the true pose, to compare planners free
+of localization error.) The localizer starts from the true
 start pose (the robot knows where it starts; the goal is given relative to it), so the
 estimate, the goal and the scenario map share the world frame.
 
@@ -38,10 +40,12 @@ from numpy.typing import NDArray
 from corridor_env.config import build, require_non_negative
 from corridor_env.geometry import Pose2D, Scan
 
-__all__ = ["LoopConfig", "Trace", "EpisodeResult", "run_episode", "plot_episode",
+__all__ = ["GROUND_TRUTH", "LoopConfig", "Trace", "EpisodeResult", "run_episode", "plot_episode",
            "animate_episode", "main", "STAGES"]
 
 STAGES = ("localize", "plan", "control", "step")
+GROUND_TRUTH = "ground_truth"
+"""The oracle localizer name: the planner is given the true pose (planner comparisons)."""
 
 
 @dataclass(frozen=True)
@@ -49,7 +53,8 @@ class LoopConfig:
     """One closed-loop episode.
 
     ``scenario``: a built-in scenario name or a TOML path. ``localizer`` / ``planner``:
-    registry names, built with ``localizer_params`` / ``planner_params``.
+    registry names, built with ``localizer_params`` / ``planner_params``; the localizer
+    `GROUND_TRUTH` is the oracle that passes the true pose on.
     ``controller_params``: overrides of `planners.ControllerParams` (track width, wheel
     limits and dt default to the env's robot). ``seed``: the env's seed. ``start``
     (x, y, theta) / ``goal`` (x, y): world-frame overrides of the scenario's draws.
@@ -309,6 +314,22 @@ def run_episode(config: LoopConfig | Mapping[str, Any] | None = None, *, env: An
             env.close()
 
 
+def _make_localizer(cfg: LoopConfig, u: Any, localizers: Any) -> Any:
+    """The configured localizer (its ``laser_mount`` from the env if it has one), or None
+    for the `GROUND_TRUTH` oracle."""
+    if cfg.localizer == GROUND_TRUTH:
+        if cfg.localizer_params:
+            raise ValueError(f"the {GROUND_TRUTH!r} oracle takes no localizer_params")
+        return None
+    params = dict(cfg.localizer_params)
+    cls = localizers.registry.get(cfg.localizer)
+    if dataclasses.is_dataclass(cls.Params) and "laser_mount" in {
+        f.name for f in dataclasses.fields(cls.Params)
+    }:
+        params.setdefault("laser_mount", getattr(u.laser, "mount", Pose2D()))
+    return localizers.make(cfg.localizer, **params)
+
+
 def _run(cfg: LoopConfig, env: Any, info: dict[str, Any], localizers: Any, planners: Any
          ) -> EpisodeResult:
     u = env.unwrapped
@@ -322,20 +343,15 @@ def _run(cfg: LoopConfig, env: Any, info: dict[str, Any], localizers: Any, plann
     if cfg.use_map:
         planner_params.setdefault("walls", world.segments.reshape(-1, 2, 2))
     planner = planners.make(cfg.planner, **planner_params)
-    localizer_params = dict(cfg.localizer_params)
-    localizer_cls = localizers.registry.get(cfg.localizer)
-    if dataclasses.is_dataclass(localizer_cls.Params) and "laser_mount" in {
-        f.name for f in dataclasses.fields(localizer_cls.Params)
-    }:
-        localizer_params.setdefault("laser_mount", getattr(u.laser, "mount", Pose2D()))
-    localizer = localizers.make(cfg.localizer, **localizer_params)
+    localizer = _make_localizer(cfg, u, localizers)
     controller = planners.Controller(**{**_default_controller_params(u), **cfg.controller_params})
     corners = _footprint(rc.length, rc.width)
     success_radius = (cfg.success_radius if cfg.success_radius is not None
                       else u.reward_config.goal_tolerance + 0.2)
 
     scan, odom = info["scan"], info["odom_pose"]
-    localizer.reset(scan, pose=start)
+    if localizer is not None:
+        localizer.reset(scan, pose=start)
     planner.reset(goal)
     estimate, ok = start, True
     rows: list[tuple] = []
@@ -366,9 +382,12 @@ def _run(cfg: LoopConfig, env: Any, info: dict[str, Any], localizers: Any, plann
         _, _, terminated, truncated, info = env.step(np.array([left, right], dtype=np.float32))
         t3 = time.perf_counter()
         scan, previous_odom, odom = info["scan"], odom, info["odom_pose"]
-        est = localizer.update(scan, odom=odom.relative_to(previous_odom))
+        if localizer is None:
+            estimate, ok = info["pose"], True
+        else:
+            est = localizer.update(scan, odom=odom.relative_to(previous_odom))
+            estimate, ok = est.pose, est.ok
         t4 = time.perf_counter()
-        estimate, ok = est.pose, est.ok
         record(cmd.velocity, cmd.stuck, (left, right), (t4 - t3, t1 - t0, t2 - t1, t3 - t2))
         if info["collision"]:
             outcome = "collision"

@@ -19,7 +19,7 @@ import numpy as np
 from corridor_env.config import require_non_negative, require_positive
 from corridor_env.geometry import Pose2D
 
-__all__ = ["OdometryConfig", "WheelErrors", "Odometry"]
+__all__ = ["OdometryConfig", "WheelErrors", "Odometry", "BatchOdometry"]
 
 
 @dataclass(frozen=True)
@@ -117,3 +117,46 @@ class Odometry:
         self.x += ds * math.cos(mid)
         self.y += ds * math.sin(mid)
         self.theta = math.remainder(self.theta + dth, 2.0 * math.pi)
+
+
+class BatchOdometry:
+    """`Odometry` for ``n`` robots at once (the vector env): the same tick counting and
+    midpoint integration on arrays (x, y, theta of shape (n,))."""
+
+    def __init__(self, config: OdometryConfig, wheel_radius: float, track_width: float,
+                 n: int) -> None:
+        self.config = config
+        self.track_width = track_width
+        rad_per_tick = 2.0 * math.pi / config.encoder_ticks
+        self._ticks_per_metre = 1.0 / (wheel_radius * rad_per_tick)
+        self._metres_per_tick = rad_per_tick * wheel_radius
+        self.wheel_ticks_exact = np.zeros((n, 2))
+        self.ticks = np.zeros((n, 2))
+        self.x = np.zeros(n)
+        self.y = np.zeros(n)
+        self.theta = np.zeros(n)
+
+    def reset(self, which: np.ndarray) -> None:
+        """Zero the robots with indices ``which``."""
+        for a in (self.wheel_ticks_exact, self.ticks, self.x, self.y, self.theta):
+            a[which] = 0.0
+
+    def slip_factors(self, rng: np.random.Generator) -> np.ndarray:
+        """This step's (n, 2) ground-speed factors in [0, 1] (see `Odometry.slip_factors`)."""
+        n = self.x.shape[0]
+        if self.config.slip == 0.0:
+            return np.ones((n, 2))
+        return np.maximum(1.0 - np.abs(rng.standard_normal((n, 2))) * self.config.slip, 0.0)
+
+    def advance(self, speeds: np.ndarray, dt: float) -> None:
+        """Turn the wheels at nominal surface speeds (n, 2) [m/s] for ``dt`` [s]."""
+        self.wheel_ticks_exact += speeds * (dt * self._ticks_per_metre)
+        ticks = np.floor(self.wheel_ticks_exact)
+        d = (ticks - self.ticks) * self._metres_per_tick
+        self.ticks = ticks
+        ds = 0.5 * (d[:, 0] + d[:, 1])
+        dth = (d[:, 1] - d[:, 0]) / self.track_width
+        mid = self.theta + 0.5 * dth
+        self.x += ds * np.cos(mid)
+        self.y += ds * np.sin(mid)
+        self.theta = np.remainder(self.theta + dth + math.pi, 2.0 * math.pi) - math.pi

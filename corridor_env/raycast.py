@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = ["SegmentGrid", "cast_rays", "to_point_direction", "NO_SEGMENT"]
@@ -132,14 +132,14 @@ def _cast_one(ox, oy, dx, dy, max_range, n_static, x0, y0, cell, nx, ny, cell_st
     return best, best_i
 
 
-@njit(cache=True, error_model="numpy")
-def _cast_all(px, py, pc, ps, beam_c, beam_s, diagonal, max_range, n_static, x0, y0, cell, nx,
-              ny, cell_start, cell_items, cell_segs, moving, out_range, out_index):
+def _cast_all_source(px, py, pc, ps, beam_c, beam_s, diagonal, max_range, n_static, x0, y0,
+                     cell, nx, ny, cell_start, cell_items, cell_segs, moving, out_range,
+                     out_index):
     """Cast beams (beam_c, beam_s) from sensor poses (px, py, cos pc, sin ps): every beam
     from every pose (ray g * B + b), or with ``diagonal`` beam b from pose b only."""
     n_beams = beam_c.shape[0]
     n_poses = 1 if diagonal else px.shape[0]
-    for g in range(n_poses):
+    for g in prange(n_poses):
         for b in range(n_beams):
             p = b if diagonal else g
             c, s = pc[p], ps[p]
@@ -150,6 +150,14 @@ def _cast_all(px, py, pc, ps, beam_c, beam_s, diagonal, max_range, n_static, x0,
                              cell_start, cell_items, cell_segs, moving)
             out_range[r] = t if i >= 0 else math.inf
             out_index[r] = i
+
+
+# One kernel source, compiled twice: serial for one scan (no thread start-up cost) and
+# multi-threaded over the poses of a batch; rays are independent, so both give identical
+# results.
+_cast_all = njit(cache=True, error_model="numpy")(_cast_all_source)
+_cast_all_threaded = njit(cache=True, error_model="numpy", parallel=True)(_cast_all_source)
+_THREADED_RAYS = 4096  # rays per call from which the threaded build pays off
 
 
 @njit(cache=True, error_model="numpy")
@@ -298,6 +306,8 @@ def cast_rays(
     (G == B), beam b from pose b only (one scan whose beams fire from different poses).
     ``moving`` (K, 4) holds moving segments in point-direction form (`to_point_direction`).
     """
-    _cast_all(px, py, pc, ps, beam_c, beam_s, diagonal, max_range, grid.segments.shape[0],
+    threaded = not diagonal and px.shape[0] * beam_c.shape[0] >= _THREADED_RAYS
+    kernel = _cast_all_threaded if threaded else _cast_all
+    kernel(px, py, pc, ps, beam_c, beam_s, diagonal, max_range, grid.segments.shape[0],
               grid.x0, grid.y0, grid.cell, grid.nx, grid.ny, grid.cell_start, grid.cell_items,
               grid.cell_segments, moving, out_range, out_index)

@@ -1,7 +1,9 @@
 """The distance & angle (D&A) association of two local maps, thesis section 3.6.
 
 1. Pairs of segments, one from each map, whose lengths agree (eq. 3.9:
-   ``|L_ref - L_candidate| < length_tolerance``) are candidates; the longest candidate pair
+   ``|L_ref - L_candidate| < length_tolerance``, widened by ``length_ratio`` times the
+   longer length: a far wall's visible end moves with the sparse grazing beams) are
+   candidates; the longest candidate pair
    becomes the reference ``dR-dR``.
 2. A second ``d-d`` pair is searched among the other candidates;
 3. it is valid when the angle between ``d`` and ``dR`` in the first map is close (within
@@ -38,7 +40,8 @@ __all__ = ["AssociationParams", "Association", "distance_angle"]
 
 @dataclass(frozen=True)
 class AssociationParams:
-    """D&A settings. ``length_tolerance`` [m]: eq. 3.9's threshold. ``angle_tolerance``
+    """D&A settings. ``length_tolerance`` [m]: eq. 3.9's threshold; ``length_ratio``: its
+    widening per metre of length (0: the thesis's fixed threshold). ``angle_tolerance``
     [rad]: agreement of the angles to the reference. ``max_rotation`` [rad]: largest change
     of a segment's direction between the maps (pi: no gate). ``max_offset`` [m]: largest
     distance between a previous segment and the prior-moved current one (inf: no gate).
@@ -46,6 +49,7 @@ class AssociationParams:
     reference. ``min_crossing_length`` [m]: the length a crossing pair needs to be preferred."""
 
     length_tolerance: float = 0.5
+    length_ratio: float = 0.0
     angle_tolerance: float = math.radians(3.0)
     max_rotation: float = math.radians(30.0)
     max_offset: float = 0.5
@@ -54,7 +58,7 @@ class AssociationParams:
 
     def __post_init__(self) -> None:
         require_positive(self, "length_tolerance", "angle_tolerance")
-        require_non_negative(self, "min_crossing_length")
+        require_non_negative(self, "min_crossing_length", "length_ratio")
         require_range(self, "max_rotation", 0.0, math.pi)
         require_range(self, "min_crossing", 0.0, math.pi / 2)
         if not self.max_offset > 0.0:  # inf allowed: no gate
@@ -103,7 +107,8 @@ def distance_angle(
     aa = np.arctan2(pa[:, 3] - pa[:, 1], pa[:, 2] - pa[:, 0])
     ab = np.arctan2(pb[:, 3] - pb[:, 1], pb[:, 2] - pb[:, 0])
     turn = _wrap(aa[:, None] - ab[None, :])  # direction change previous <- current
-    ok = (np.abs(la[:, None] - lb[None, :]) < params.length_tolerance) & (
+    tolerance = params.length_tolerance + params.length_ratio * np.maximum(la[:, None], lb[None, :])
+    ok = (np.abs(la[:, None] - lb[None, :]) < tolerance) & (
         np.abs(turn) <= params.max_rotation
     )
     if prior is not None and math.isfinite(params.max_offset):

@@ -9,7 +9,10 @@ update matches the scan's points against a reference in the world frame:
 * ``reference="map"``: a persistent point map. After each match the scan's points farther
   than ``map_spacing_m`` from the map are added to it, so the first visit of a place
   stays its map and a revisit is matched against it (drift is undone on return, with no
-  pose graph).
+  pose graph). Without loop closing this is fragile: a revisit with more drift than the
+  gate leaves a doubled map. On the Intel log it scored 0.06 m over all relations with
+  ``map_spacing_m=0.15`` but 0.4-1.9 m with 0.12, 0.2 or other keyframe spacings; the
+  loop-closing ``icp_graph`` (`localizers.icp_graph`) is the robust choice.
 
 Correspondences are the nearest reference points within a gate that shrinks over the
 iterations, facing the sensor; residuals are point-to-line distances along the reference
@@ -66,7 +69,7 @@ class ICPParams:
     submap_scans: int = 1
     keyframe_distance_m: float = 0.0
     keyframe_angle_rad: float = 0.0
-    map_spacing_m: float = 0.05
+    map_spacing_m: float = 0.15
     max_failures: int = 3
     max_range_m: float = 40.0
     normal_half_window: int = 3

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from corridor_env.config import require_positive, require_range
+from corridor_env.config import require_non_negative, require_positive, require_range
 from corridor_env.geometry import Pose2D, Scan
 from localizers.association import AssociationParams, distance_angle
 from localizers.base import Estimate, Localizer
@@ -32,17 +32,21 @@ __all__ = ["LineMatchingParams", "LineMatchingLocalizer"]
 class LineMatchingParams:
     """Settings shared by the line-feature localizers.
 
-    D&A (thesis 3.6): ``length_tolerance`` [m] (eq. 3.9), ``angle_tolerance`` [rad],
+    D&A (thesis 3.6): ``length_tolerance`` [m] (eq. 3.9), ``length_ratio``,
+    ``angle_tolerance`` [rad],
     ``max_rotation`` [rad] per update, ``max_offset`` [m], ``min_crossing`` [rad],
     ``min_crossing_length`` [m] (see `localizers.association.AssociationParams`).
     ``points_per_segment``: matched point pairs laid along each matched segment.
     ``max_jump`` [m]: an estimate farther than this from the odometry increment (or from
     no motion, without odometry) is rejected as a wrong association.
     ``laser_mount``: the sensor's pose in the robot frame (Pose2D or (x [m], y [m],
-    theta [rad])).
+    theta [rad])). ``keyframe_distance`` [m], ``keyframe_angle`` [rad]: keep matching
+    against the same reference scan until the robot has moved this far from it (0: every
+    scan is matched against the previous one, as in the thesis).
     """
 
     length_tolerance: float = 0.5
+    length_ratio: float = 0.0
     angle_tolerance: float = math.radians(3.0)
     max_rotation: float = math.radians(30.0)
     max_offset: float = 0.5
@@ -51,9 +55,12 @@ class LineMatchingParams:
     points_per_segment: int = 10
     max_jump: float = 0.5
     laser_mount: Pose2D = Pose2D()
+    keyframe_distance: float = 0.0
+    keyframe_angle: float = 0.0
 
     def __post_init__(self) -> None:
         as_mount(self)
+        require_non_negative(self, "keyframe_distance", "keyframe_angle")
         self.association  # validates the D&A fields  # noqa: B018
         require_positive(self, "max_jump")
         require_range(self, "points_per_segment", 2, 10_000)
@@ -63,6 +70,7 @@ class LineMatchingParams:
         """The D&A part of these settings."""
         return AssociationParams(
             length_tolerance=self.length_tolerance,
+            length_ratio=self.length_ratio,
             angle_tolerance=self.angle_tolerance,
             max_rotation=self.max_rotation,
             max_offset=self.max_offset,
@@ -72,10 +80,21 @@ class LineMatchingParams:
 
 
 class LineMatchingLocalizer(Localizer):
-    """Line segments -> D&A association -> motion between scans -> composed pose."""
+    """Line segments -> D&A association -> motion between scans -> composed pose.
+
+    The reference scan is the previous one (the thesis's consecutive scans) unless
+    ``keyframe_distance`` / ``keyframe_angle`` are set: the reference is then kept until the
+    robot has moved that far from it (or an update fails), so the errors of the many small
+    scan-to-scan motions do not add up.
+    """
 
     def _reset(self, scan: Scan, pose: Pose2D) -> None:
-        self._segments = self._extract(scan)
+        self._start_reference(self._extract(scan), pose)
+
+    def _start_reference(self, segments: tuple[LineSegment, ...], pose: Pose2D) -> None:
+        self._segments = segments
+        self._reference_pose = pose
+        self._since_reference = Pose2D()  # sensor motion from the reference's pose
 
     @abstractmethod
     def _extract(self, scan: Scan) -> tuple[LineSegment, ...]:
@@ -89,26 +108,32 @@ class LineMatchingLocalizer(Localizer):
     def _update(self, scan: Scan, odom: Pose2D | None) -> Estimate:
         params: LineMatchingParams = self.params
         previous, segments = self._segments, self._extract(scan)
-        self._segments = segments
         info: dict[str, Any] = {"n_features": len(segments)}
-        if len(segments) < 2 or len(previous) < 2:
-            return self.carry_forward(
-                odom, f"too few line features ({len(previous)} before, {len(segments)} now)",
-                features=segments, info=info)
         mount = params.laser_mount
-        prior = sensor_motion(odom if odom is not None else Pose2D(), mount)
-        assoc = distance_angle(previous, segments, params.association, prior)
-        if assoc is None:
-            return self.carry_forward(odom, "no distance & angle association", features=segments,
-                                      info=info)
-        q, p = matched_point_pairs(previous, segments, assoc, prior, params.points_per_segment)
-        delta, solve_info = self._solve(q, p, prior)
-        info.update(solve_info, pairs=assoc.pairs, delta=delta)  # delta: sensor motion
-        if math.hypot(delta.x - prior.x, delta.y - prior.y) > params.max_jump:
-            return self.carry_forward(
-                odom, f"estimated motion {delta} is more than max_jump={params.max_jump} m "
-                f"from the prior {prior}", features=segments, info=info)
+        prior = self._since_reference.compose(
+            sensor_motion(odom if odom is not None else Pose2D(), mount))
+        reason = ""
+        if len(segments) < 2 or len(previous) < 2:
+            reason = f"too few line features ({len(previous)} before, {len(segments)} now)"
+        elif (assoc := distance_angle(previous, segments, params.association, prior)) is None:
+            reason = "no distance & angle association"
+        else:
+            q, p = matched_point_pairs(previous, segments, assoc, prior, params.points_per_segment)
+            delta, solve_info = self._solve(q, p, prior)
+            info.update(solve_info, pairs=assoc.pairs, delta=delta)  # delta: sensor motion
+            if math.hypot(delta.x - prior.x, delta.y - prior.y) > params.max_jump:
+                reason = (f"estimated motion {delta} is more than max_jump={params.max_jump} m "
+                          f"from the prior {prior}")
+        if reason:
+            estimate = self.carry_forward(odom, reason, features=segments, info=info)
+            self._start_reference(segments, estimate.pose)
+            return estimate
+        pose = self._reference_pose.compose(robot_motion(delta, mount))
+        if (math.hypot(delta.x, delta.y) >= params.keyframe_distance
+                or abs(delta.theta) >= params.keyframe_angle):
+            self._start_reference(segments, pose)
+        else:
+            self._since_reference = delta
         unobservable = () if assoc.crossing else (
             unobservable_axis(segments[assoc.pairs[0][1]].transformed(Pose2D(0, 0, mount.theta))),)
-        return Estimate(pose=self._pose.compose(robot_motion(delta, mount)), features=segments,
-                        unobservable=unobservable, info=info)
+        return Estimate(pose=pose, features=segments, unobservable=unobservable, info=info)

@@ -29,11 +29,12 @@ def edge_errors(x: np.ndarray, a: np.ndarray, b: np.ndarray, z: np.ndarray) -> n
 
 def optimize(x0: np.ndarray, a: np.ndarray, b: np.ndarray, z: np.ndarray, w: np.ndarray,
              robust_scale: np.ndarray | None = None, iterations: int = 10,
-             tol: float = 1e-6) -> np.ndarray:
+             tol: float = 1e-5) -> np.ndarray:
     """Optimized node poses (N, 3) from ``x0`` for edges ``a``, ``b`` (E,) with
     measurements ``z`` (E, 3) and information diagonals ``w`` (E, 3). Edges with a
     ``robust_scale`` (E,) > 0 get Cauchy weights on their Mahalanobis error of that scale
-    (loop closures); 0 leaves an edge quadratic (odometry chain)."""
+    (loop closures); 0 leaves an edge quadratic (odometry chain). Stops after
+    ``iterations`` or once no coordinate moves more than ``tol`` [m or rad]."""
     x = np.array(x0, dtype=np.float64)
     n = x.shape[0]
     if n < 2 or a.size == 0:

@@ -68,7 +68,9 @@ class WallDistanceParams:
     elimination (5.1).
     ``heading_tolerance`` [rad]: |psi| below it uses the parallel procedure (5.2.2).
     ``slope_range`` [rad]: how far a consecutive-point slope may be from the expected wall
-    direction. ``slope_threshold`` [rad]: largest difference of consecutive slopes on one
+    direction. ``slope_baseline`` [m]: a slope runs from a point to the first point at least
+    this far along the scan (the thesis takes the next point; with 1 cm range noise and 5 cm
+    beam spacing near the robot that slope is noise). ``slope_threshold`` [rad]: largest difference of consecutive slopes on one
     opposite wall. ``wall_gap`` [m]: largest difference of the y (side walls) or x (opposite
     walls) values of consecutive points of one wall. ``search_range`` [rad] and ``search_step`` [rad, m]: the
     line-generation search's slope range around the expected direction, its angle step and
@@ -84,6 +86,7 @@ class WallDistanceParams:
     min_neighbours: int = 2
     heading_tolerance: float = math.radians(5.0)
     slope_range: float = math.radians(10.0)
+    slope_baseline: float = 0.3
     slope_threshold: float = math.radians(8.0)
     wall_gap: float = 0.15
     search_range: float = math.radians(10.0)
@@ -97,6 +100,7 @@ class WallDistanceParams:
     def __post_init__(self) -> None:
         as_mount(self)
         require_positive(self, "neighbour_radius", "neighbour_beams", "heading_tolerance", "slope_range",
+                         "slope_baseline",
                          "slope_threshold", "wall_gap", "search_range", "min_wall_length",
                          "max_wall_jump")
         require_range(self, "min_neighbours", 0, 100_000)
@@ -144,8 +148,15 @@ def _wrap_half(a: NDArray[np.float64] | float) -> NDArray[np.float64] | float:
     return (np.asarray(a) + _HALF_PI) % math.pi - _HALF_PI
 
 
-def _make_wall(category: str, pts: NDArray[np.float64]) -> Wall:
+def _make_wall(category: str, pts: NDArray[np.float64], tolerance: float) -> Wall:
+    """The wall through ``pts``: a least squares line, fitted again without the points
+    farther than ``tolerance`` [m] from the first fit (a corner's points at a wall's end)."""
     centre, u = fit_line(pts)
+    rel = pts - centre
+    near = np.abs(u[0] * rel[:, 1] - u[1] * rel[:, 0]) <= tolerance
+    if 2 <= near.sum() < len(pts):
+        pts = pts[near]
+        centre, u = fit_line(pts)
     s = (pts - centre) @ u
     a, b = centre + s.min() * u, centre + s.max() * u
     angle = float(_wrap_half(math.atan2(u[1], u[0])))
@@ -201,34 +212,62 @@ class WallDistanceLocalizer(Localizer):
             candidates = self._generated_walls(pts, beams, psi)
         walls = {}
         for category, groups in candidates.items():
-            found = [_make_wall(category, g) for g in groups if len(g) >= self.params.min_wall_points]
-            found = [w for w in found if w.length >= self.params.min_wall_length]
-            if found:
-                walls[category] = max(found, key=lambda w: w.length)  # the longest (5.2.2.x.1)
+            # the longest (5.2.2.x.1); a wall's points are in beam order, so its first and
+            # last points are its ends
+            groups = [g for g in groups if len(g) >= self.params.min_wall_points]
+            if not groups:
+                continue
+            lengths = [float(np.hypot(*(g[-1] - g[0]))) for g in groups]
+            best = int(np.argmax(lengths))
+            if lengths[best] >= self.params.min_wall_length:
+                walls[category] = _make_wall(category, groups[best], self.params.search_step[1])
         return walls
 
     def _parallel_walls(self, pts: NDArray[np.float64], psi: float
                         ) -> dict[str, list[NDArray[np.float64]]]:
-        """5.2.2: walls from the slopes between consecutive points."""
+        """5.2.2: walls from the slopes between consecutive points. Consecutive points are
+        linked when the slope between them passes the category's tests; each run of links
+        is a wall."""
         p: WallDistanceParams = self.params
         d = np.diff(pts, axis=0)
-        slope = _wrap_half(np.arctan2(d[:, 1], d[:, 0]))  # direction of each consecutive pair
-        out: dict[str, list[NDArray[np.float64]]] = {c: [] for c in CATEGORIES}
-        # opposite walls: slopes near the expected direction, consecutive slopes agreeing
+        # the slope at each point, toward the first point at least slope_baseline ahead
+        arc = np.concatenate(([0.0], np.cumsum(np.hypot(d[:, 0], d[:, 1]))))
+        ahead = np.searchsorted(arc, arc[:-1] + p.slope_baseline)
+        ahead = np.clip(ahead, np.arange(1, len(pts)), len(pts) - 1)
+        chord = pts[ahead] - pts[:-1]
+        slope = _wrap_half(np.arctan2(chord[:, 1], chord[:, 0]))
+        # opposite walls: slopes near the expected direction, consecutive slopes agreeing,
+        # consecutive x values close
+        # the slope to the very next point must still be nearer the wall's direction than
+        # the perpendicular one (a chord may jump a corner)
+        step = _wrap_half(np.arctan2(d[:, 1], d[:, 0]))
         near = np.abs(_wrap_half(slope - (_HALF_PI - psi))) < p.slope_range
+        near &= np.abs(_wrap_half(step - (_HALF_PI - psi))) < 0.25 * math.pi
         agree = near[:-1] & near[1:] & (np.abs(_wrap_half(np.diff(slope))) < p.slope_threshold)
-        for a, b in _runs(agree):
-            group = pts[a : b + 2]
-            cuts = np.flatnonzero(np.abs(np.diff(group[:, 0])) >= p.wall_gap) + 1
-            out["opposite"].extend(g for g in np.split(group, cuts) if g[:, 0].mean() > 0.0)
-        # side walls: slopes near the corridor direction, split where y jumps
-        side = np.abs(_wrap_half(slope + psi)) < p.slope_range
-        for a, b in _runs(side):
-            group = pts[a : b + 1]
-            cuts = np.flatnonzero(np.abs(np.diff(group[:, 1])) >= p.wall_gap) + 1
-            for piece in np.split(group, cuts):
-                y = piece[:, 1].mean()
-                out["left" if y > 0.0 else "right"].append(piece)  # REP-103: left is +y
+        agree_either = np.zeros_like(near)
+        agree_either[:-1] |= agree
+        agree_either[1:] |= agree
+        opposite = agree_either & (np.abs(d[:, 0]) < p.wall_gap)
+        # side walls: slopes near the corridor direction, consecutive y values close
+        side = (np.abs(_wrap_half(slope + psi)) < p.slope_range) & (np.abs(d[:, 1]) < p.wall_gap)
+        side &= np.abs(_wrap_half(step + psi)) < 0.25 * math.pi
+        out: dict[str, list[NDArray[np.float64]]] = {c: [] for c in CATEGORIES}
+        for links, axis, categories in ((opposite, 0, ("opposite", None)),
+                                        (side, 1, ("left", "right"))):  # REP-103: left is +y
+            runs = np.array(_runs(links), dtype=np.intp).reshape(-1, 2)
+            if len(runs) == 0:
+                continue
+            first, last = runs[:, 0], runs[:, 1]  # points first..last (inclusive)
+            count = last - first + 1
+            span = np.hypot(*(pts[last] - pts[first]).T)
+            cum = np.concatenate(([0.0], np.cumsum(pts[:, axis])))
+            positive = (cum[last + 1] - cum[first]) > 0.0  # the mean x or y is > 0
+            for category, side_mask in zip(categories, (positive, ~positive), strict=True):
+                ok = side_mask & (count >= p.min_wall_points)
+                if category is None or not ok.any():
+                    continue
+                best = int(np.argmax(np.where(ok, span, -1.0)))  # the longest (5.2.2.x.1)
+                out[category].append(pts[first[best] : last[best] + 1])
         return out
 
     def _generated_walls(self, pts: NDArray[np.float64], beams: NDArray[np.intp], psi: float

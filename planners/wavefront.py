@@ -9,12 +9,11 @@ downhill cannot get trapped the way the potential field does in a dead end. The 
 the steepest descent from the robot's cell; the command steers toward the path point
 ``lookahead`` ahead (pure pursuit). Unseen cells count as free, so the plan is
 optimistic and is recomputed as the scans reveal more. The wavefront and the descent are
-the project's own numba kernels (Dijkstra with a binary heap over the grid).
+the project's own numba kernels (Dijkstra with an indexed binary heap over the grid).
 """
 
 from __future__ import annotations
 
-import heapq
 import math
 from dataclasses import dataclass
 
@@ -31,36 +30,94 @@ from planners.scan_points import ScanProjector
 
 __all__ = ["WavefrontParams", "WavefrontPlanner", "navigation_function", "descend"]
 
+_SLACK_M = 3.0  # [m] the wavefront runs this far (in free-cell cost) past the robot's cell
 _DR = np.array([-1, -1, -1, 0, 0, 1, 1, 1])
 _DC = np.array([-1, 0, 1, -1, 1, -1, 0, 1])
 
 
 @njit(cache=True)
-def navigation_function(cost, blocked, goal_row, goal_col):
+def _sift_up(keys, heap, where, i):
+    item = heap[i]
+    while i > 0:
+        parent = (i - 1) // 2
+        if keys[heap[parent]] <= keys[item]:
+            break
+        heap[i] = heap[parent]
+        where[heap[i]] = i
+        i = parent
+    heap[i] = item
+    where[item] = i
+
+
+@njit(cache=True)
+def _pop_min(keys, heap, where, n):
+    top = heap[0]
+    where[top] = -2  # settled
+    n -= 1
+    if n > 0:
+        item, i = heap[n], 0
+        while True:
+            child = 2 * i + 1
+            if child >= n:
+                break
+            if child + 1 < n and keys[heap[child + 1]] < keys[heap[child]]:
+                child += 1
+            if keys[heap[child]] >= keys[item]:
+                break
+            heap[i] = heap[child]
+            where[heap[i]] = i
+            i = child
+        heap[i] = item
+        where[item] = i
+    return top, n
+
+
+@njit(cache=True)
+def navigation_function(cost, blocked, goal_row, goal_col, stop_row=-1, stop_col=-1, slack=0.0):
     """Cost-to-go [cells] from every cell to the goal over 8-connected unblocked cells
     (no corner cutting); a step costs its length times the mean cost of its two cells.
-    Unreachable cells are ``inf``."""
+    Unreachable cells are ``inf``.
+
+    With a stop cell (the robot's), the wavefront ends once every cell up to the stop
+    cell's cost plus ``slack`` is final: the descent from there only visits cheaper cells,
+    so it is the same, and far-away parts of the grid are not expanded. Dijkstra with an
+    indexed binary heap (decrease-key), one entry per cell."""
     ny, nx = cost.shape
-    dist = np.full((ny, nx), np.inf)
-    dist[goal_row, goal_col] = 0.0
-    heap = [(0.0, goal_row * nx + goal_col)]
-    while len(heap) > 0:
-        d, index = heapq.heappop(heap)
+    dist = np.full(ny * nx, np.inf)
+    heap = np.empty(ny * nx, dtype=np.int64)
+    where = np.full(ny * nx, -1, dtype=np.int64)  # heap slot, -1 never queued, -2 settled
+    flat_cost, flat_blocked = cost.ravel(), blocked.ravel()
+    goal = goal_row * nx + goal_col
+    dist[goal] = 0.0
+    heap[0], where[goal], n = goal, 0, 1
+    stop = stop_row * nx + stop_col if stop_row >= 0 else -1
+    bound = np.inf
+    while n > 0:
+        index, n = _pop_min(dist, heap, where, n)
+        d = dist[index]
+        if d > bound:
+            break
+        if index == stop:
+            bound = d + slack
         row, col = index // nx, index % nx
-        if d > dist[row, col]:
-            continue
         for k in range(8):
             r, c = row + _DR[k], col + _DC[k]
-            if r < 0 or c < 0 or r >= ny or c >= nx or blocked[r, c]:
+            if r < 0 or c < 0 or r >= ny or c >= nx:
+                continue
+            j = r * nx + c
+            if flat_blocked[j] or where[j] == -2:
                 continue
             diagonal = _DR[k] != 0 and _DC[k] != 0
-            if diagonal and (blocked[row, c] or blocked[r, col]):
+            if diagonal and (flat_blocked[row * nx + c] or flat_blocked[r * nx + col]):
                 continue
-            nd = d + (math.sqrt(2.0) if diagonal else 1.0) * 0.5 * (cost[row, col] + cost[r, c])
-            if nd < dist[r, c]:
-                dist[r, c] = nd
-                heapq.heappush(heap, (nd, r * nx + c))
-    return dist
+            nd = d + (math.sqrt(2.0) if diagonal else 1.0) * 0.5 * (flat_cost[index] + flat_cost[j])
+            if nd < dist[j]:
+                dist[j] = nd
+                if where[j] == -1:
+                    heap[n], where[j] = j, n
+                    n += 1
+                _sift_up(dist, heap, where, where[j])
+    return dist.reshape(ny, nx)
 
 
 @njit(cache=True)
@@ -168,14 +225,16 @@ class WavefrontPlanner(Planner):
         grid.add_walls(self._walls)
         return grid
 
-    def _replan(self, goal_cell: tuple[int, int]) -> None:
+    def _replan(self, goal_cell: tuple[int, int], cell: tuple[int, int]) -> None:
         p, grid = self.params, self.grid
         free_distance = distance_transform_edt(~grid.occupied()) * grid.resolution
         blocked = free_distance <= p.robot_radius
         band = np.clip((p.clearance - free_distance) / max(p.clearance, 1e-9), 0.0, 1.0)
         cost = 1.0 + p.clearance_weight * band
         blocked[goal_cell] = False
-        self._dist = navigation_function(cost, blocked, goal_cell[0], goal_cell[1])
+        slack = _SLACK_M / grid.resolution * (1.0 + p.clearance_weight)
+        self._dist = navigation_function(cost, blocked, goal_cell[0], goal_cell[1], cell[0],
+                                         cell[1], slack)
         self._since_plan = 0
 
     def _start_cell(self, cell: tuple[int, int]) -> tuple[int, int] | None:
@@ -207,14 +266,14 @@ class WavefrontPlanner(Planner):
         if self._dist is None or self._since_plan >= p.replan_every or not math.isfinite(
             self._dist[cell]
         ):
-            self._replan(goal_cell)
+            self._replan(goal_cell, cell)
         start = self._start_cell(cell)
         if start is None and p.use_scans:
             # The map may have closed the way through a wrong pose estimate: rebuild it from
             # the current scan alone before giving up.
             grid.forget_scans()
             self._insert(scan, pose)
-            self._replan(goal_cell)
+            self._replan(goal_cell, cell)
             start = self._start_cell(cell)
         if start is None:
             return Command(stuck=True, reason="no path to the goal on the occupancy grid")

@@ -3,7 +3,7 @@
     python -m hardware.lms200 info --port /dev/ttyUSB0
     python -m hardware.lms200 scan --port /dev/ttyUSB0 [--plot scan.png]
     python -m hardware.lms200 record --port /dev/ttyUSB0 --out run.clf [--count N]
-    python -m hardware.lms200 emulate --scenario straight [--tcp 0] [--time-scale 1]
+    python -m hardware.lms200 emulate --scenario straight [--tcp 0 | --rfc2217 0] [--time-scale 1]
 """
 
 from __future__ import annotations
@@ -118,7 +118,12 @@ def _emulate(args: argparse.Namespace) -> int:
     emu = Emulator(source, faults=faults, config=EmulatorConfig(time_scale=args.time_scale),
                    rng=np.random.default_rng(args.seed))
     with emu:
-        url = emu.serve_tcp(args.tcp) if args.tcp is not None else emu.serve_pty()
+        if args.tcp is not None:
+            url = emu.serve_tcp(args.tcp)
+        elif args.rfc2217 is not None:
+            url = emu.serve_rfc2217(args.rfc2217)
+        else:
+            url = emu.serve_pty()
         print(url, flush=True)
         try:
             end = time.monotonic() + args.duration if args.duration else math.inf
@@ -154,8 +159,11 @@ def build_parser() -> argparse.ArgumentParser:
     src.add_argument("--log", help="CARMEN log to replay instead of a scenario")
     emu.add_argument("--pose", type=float, nargs=3, metavar=("X", "Y", "THETA"),
                      help="sensor pose in the scenario [m, m, rad] (default: its start)")
-    emu.add_argument("--tcp", type=int, metavar="PORT",
-                     help="serve on 127.0.0.1:PORT (0: any free port) instead of a pty")
+    line = emu.add_mutually_exclusive_group()
+    line.add_argument("--tcp", type=int, metavar="PORT",
+                      help="serve raw TCP on 127.0.0.1:PORT (0: any free port) instead of a pty")
+    line.add_argument("--rfc2217", type=int, metavar="PORT",
+                      help="serve RFC 2217 on 127.0.0.1:PORT (0: any free port), baud tracked")
     emu.add_argument("--time-scale", type=float, default=1.0,
                      help="device seconds per wall second (1: real baud pacing)")
     emu.add_argument("--duration", type=float, default=0.0, help="seconds to serve (0: until Ctrl-C)")

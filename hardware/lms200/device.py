@@ -146,6 +146,10 @@ class Device:
         self._seq = itertools.count()
         self._tx_clock = 0.0
         self.link_down_request = False  # set when the link-drop fault fires; the server clears it
+        self._handlers: dict[int, Callable[[bytes, float], tuple | None]] = {
+            0x10: self._reset_command, 0x20: self._mode, 0x30: self._request_values,
+            0x31: self._status, 0x32: self._errors, 0x3A: self._type, 0x3B: self._set_variant,
+            0x74: self._get_config, 0x77: self._set_config}
         self._power_on(0.0)
         if self.faults.power_up:
             self._after(0.0, self.faults.power_up_delay, self._send_power_up)
@@ -236,7 +240,7 @@ class Device:
             if head.sent:
                 del head.data[head.sent :]  # the rest of the B0h is never sent
         self._after(now, self.config.ack_delay, lambda: self._send(bytes([p.ACK])))
-        handler = self._handlers().get(code)
+        handler = self._handlers.get(code)
         result = handler(data, now) if handler else None
         if result is None:
             result = (0x92, b"", self.config.reply_delay, None)
@@ -244,11 +248,6 @@ class Device:
         frame = p.reply(reply_code, reply_data)
         self._after(now, max(delay, self.config.ack_delay),
                     lambda: self._send(frame, on_done=on_done))
-
-    def _handlers(self) -> dict[int, Callable[[bytes, float], tuple | None]]:
-        return {0x10: self._reset_command, 0x20: self._mode, 0x30: self._request_values,
-                0x31: self._status, 0x32: self._errors, 0x3A: self._type, 0x3B: self._set_variant,
-                0x74: self._get_config, 0x77: self._set_config}
 
     def _ok(self, code: int, data: bytes, delay: float | None = None,
             on_done: Callable[[], None] | None = None) -> tuple:

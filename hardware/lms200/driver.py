@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import serial
 
-from corridor_env.config import require_in, require_positive
+from corridor_env.config import build, require_in, require_positive
 from corridor_env.geometry import Scan
 from hardware.lms200 import protocol as p
 
@@ -144,8 +144,6 @@ class LMS200:
 
     def __init__(self, url: str, *, clock: Callable[[], float] = time.time,
                  **options: object) -> None:
-        from corridor_env.config import build
-
         self.url = url
         self.config = build(DriverConfig, options)
         self.clock = clock
@@ -153,6 +151,8 @@ class LMS200:
         self._parser = p.TelegramParser()
         self._events: deque[tuple[p.Telegram | p.Ack | p.Nak, float]] = deque()
         self._scans: deque[Scan] = deque()
+        self._last_stamp = -float("inf")
+        self._reply_stamp = 0.0  # host stamp of the last reply's first byte
         self._port: serial.SerialBase | None = None
         self.baud = 9600
         self.type_string = ""
@@ -170,7 +170,7 @@ class LMS200:
     def _open(self) -> None:
         try:
             self._port = serial.serial_for_url(
-                self.url, baudrate=9600, bytesize=8, parity="N", stopbits=1, timeout=self.config.inter_byte_timeout, xonxoff=False, rtscts=False, exclusive=True, do_not_open=False)
+                self.url, baudrate=9600, bytesize=8, parity="N", stopbits=1, timeout=self.config.inter_byte_timeout, xonxoff=False, rtscts=False, exclusive=True)
         except serial.SerialException as err:
             text = str(err)
             if getattr(err, "errno", None) in (errno.EBUSY, errno.EAGAIN) or "lock" in text \
@@ -230,10 +230,19 @@ class LMS200:
             events = self._parser.feed(data) if data else self._parser.timeout()
             self.stats.crc_errors = self._parser.crc_errors
             self.stats.discarded_bytes = self._parser.discarded
-            byte_s = 10.0 / self.baud
-            for ev in events:
-                sent_for = (len(ev.data) + 8) * byte_s if isinstance(ev, p.Telegram) else 0.0
-                self._events.append((ev, stamp - sent_for))
+            self._events.extend(zip(events, self._first_byte_stamps(events, stamp), strict=True))
+
+    def _first_byte_stamps(self, events: list, stamp: float) -> list[float]:
+        """Host time of each event's first byte: the read ended at ``stamp``; the bytes
+        after an event (later frames, the parser's pending tail) went by at the baud."""
+        byte_s = 10.0 / self.baud
+        after = self._parser.pending
+        stamps = []
+        for ev in reversed(events):
+            size = len(ev.data) + 8 if isinstance(ev, p.Telegram) else 1
+            after += size
+            stamps.append(stamp - after * byte_s)
+        return stamps[::-1]
 
     # -- commands --------------------------------------------------------------------------
     def _transact(self, code: int, data: bytes = b"", *, timeout: float | None = None,
@@ -256,6 +265,7 @@ class LMS200:
                     continue
                 if ev.code == want:
                     self._count_status(ev)
+                    self._reply_stamp = stamp
                     return ev
                 if ev.code == 0x92:
                     raise CommandRejectedError(
@@ -360,6 +370,8 @@ class LMS200:
             self.stats.skipped_scans += 1
             return None
         self._count_status(ev)
+        stamp = max(stamp, self._last_stamp + 1e-6)  # a burst read must not reorder scans
+        self._last_stamp = stamp
         v = self.variant
         scan = Scan(
             ranges=record.metres(self.measuring_mode), angle_min=v.angle_min,
@@ -399,7 +411,7 @@ class LMS200:
     def _next_scan(self, newest: bool) -> Scan:
         if not self.config.streaming:
             reply = self._transact(0x30, b"\x01")
-            scan = self._keep_scan(reply, self._receive_stamp(reply))
+            scan = self._keep_scan(reply, self._reply_stamp)
             self._scans.clear()
             if scan is None:
                 raise NoAnswerError(f"{self.url}: polled scan was partial or of the wrong size")
@@ -422,8 +434,6 @@ class LMS200:
         self.stats.timeouts += 1
         raise NoAnswerError(f"no scan from {self.url} for {self.scan_timeout:.2f} s")
 
-    def _receive_stamp(self, reply: p.Telegram) -> float:
-        return self.clock() - (len(reply.data) + 8) * 10.0 / self.baud
 
     def _recover(self, err: Exception) -> None:
         """Restart after silence (reset unit, wrong baud) or reopen a lost port."""

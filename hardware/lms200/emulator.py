@@ -110,7 +110,10 @@ class Emulator:
         return self.url
 
     def serve_tcp(self, port: int = 0) -> str:
-        """Serve on 127.0.0.1:``port`` (0 = any free port); returns ``socket://...``."""
+        """Serve raw TCP on 127.0.0.1:``port`` (0 = any free port); returns
+        ``socket://...``. A raw socket carries no baud, so the unit assumes the host
+        matches (use `serve_rfc2217` or `serve_pty` to emulate baud mismatches); after the
+        link-drop fault, or when a client leaves, the next connection is accepted."""
         server = socket.create_server(("127.0.0.1", port))
         self._sockets.append(server)
         self.url = f"socket://127.0.0.1:{server.getsockname()[1]}"

@@ -22,7 +22,7 @@ __all__ = [
     "decode_mode_reply", "decode_measured_values", "decode_status", "decode_type",
     "decode_variant_reply", "decode_configuration", "decode_configuration_reply",
     "decode_error_list", "distance_bits", "values_to_metres", "metres_to_values",
-    "baud_word", "baud_from_word",
+    "baud_word", "baud_from_word", "max_range", "REVOLUTION_S", "CONFIG_SIZE",
 ]
 
 STX, ACK, NAK = 0x02, 0x06, 0x15
@@ -129,8 +129,9 @@ class TelegramParser:
     telegram's length window is still found. A hostile length costs at most
     ``max_length + 6`` buffered bytes; ``timeout()`` (call it when the line has been
     quiet longer than the inter-byte allowance) gives up on a candidate still waiting for
-    bytes. Counters: ``discarded`` bytes, ``crc_errors``, ``timeouts``. Raises only
-    TypeError for a non-bytes chunk.
+    bytes. A 06h/15h byte that lay inside a rejected candidate's window is data, not an
+    ACK/NAK, and yields no event. Counters: ``discarded`` bytes, ``crc_errors``,
+    ``timeouts``. Raises only TypeError for a non-bytes chunk.
     """
 
     def __init__(self, address: int = DEVICE_ADDRESS, max_length: int = MAX_LENGTH) -> None:
@@ -139,6 +140,7 @@ class TelegramParser:
         self.address = address
         self.max_length = max_length
         self._buf = bytearray()
+        self._stale = 0  # bytes ahead that lay in a rejected candidate's window
         self.discarded = 0
         self.crc_errors = 0
         self.timeouts = 0
@@ -163,24 +165,33 @@ class TelegramParser:
             if not self._buf:
                 break
             self.timeouts += 1
-            self._skip(1)
+            self._reject(len(self._buf) - 1)
         return events
 
     def reset(self) -> None:
         """Forget buffered bytes (after a flush or a baud change)."""
         self.discarded += len(self._buf)
         self._buf.clear()
+        self._stale = 0
 
     def _skip(self, n: int) -> None:
         del self._buf[:n]
         self.discarded += n
+        self._stale = max(0, self._stale - n)
+
+    def _reject(self, window: int) -> None:
+        """Drop a candidate's STX; the ``window`` bytes after it are stale data."""
+        self._skip(1)
+        self._stale = max(self._stale, window)
 
     def _drain(self) -> Iterator[Telegram | Ack | Nak]:
         buf = self._buf
         while buf:
             b = buf[0]
             if b != STX:
-                if b == ACK:
+                if self._stale:
+                    self._skip(1)
+                elif b == ACK:
                     del buf[0]
                     yield Ack()
                 elif b == NAK:
@@ -202,9 +213,10 @@ class TelegramParser:
             frame = bytes(buf[: length + 6])
             if crc16(frame[:-2]) != (frame[-2] | frame[-1] << 8):
                 self.crc_errors += 1
-                self._skip(1)
+                self._reject(length + 5)
                 continue
             del buf[: length + 6]
+            self._stale = max(0, self._stale - (length + 6))
             yield Telegram(frame[1], frame[4], frame[5:-3], frame[-3])
 
 

@@ -10,7 +10,7 @@ from benchmarks import demo, localizer_suite
 from benchmarks.localizer_report import write_report
 from benchmarks.localizer_suite import SuiteConfig, run_suite
 from benchmarks.options import CommonOptions
-from benchmarks.records import RecordStore
+from benchmarks.records import RecordStore, canonical_json
 from benchmarks.sweep import check_records
 from benchmarks.trajectories import Trajectory, record_trajectory
 from corridor_env.geometry import Pose2D
@@ -92,12 +92,13 @@ def test_report_tables_summary_and_plots(suite_run):
 
 
 def test_recording_is_deterministic_and_tamper_evident(tmp_path):
-    a = record_trajectory("straight", 3, 15)
-    b = record_trajectory("straight", 3, 15)
+    a, outcome = record_trajectory("straight", 3, 15)
+    b, _ = record_trajectory("straight", 3, 15)
+    assert outcome == "max steps" and len(a) == 16
     assert a.content_hash() == b.content_hash()
     path = a.save(tmp_path / "t.npz")
     assert Trajectory.load(path, a.content_hash()).content_hash() == a.content_hash()
-    other = record_trajectory("straight", 4, 15).save(tmp_path / "u.npz")
+    other = record_trajectory("straight", 4, 15)[0].save(tmp_path / "u.npz")
     with pytest.raises(ValueError, match="content hash"):
         Trajectory.load(other, a.content_hash())
     (tmp_path / "bad.npz").write_bytes(b"not a zip")
@@ -141,3 +142,16 @@ def test_demo_runs_end_to_end(tmp_path, monkeypatch, capsys):
     text = capsys.readouterr().out
     assert "one closed-loop episode" in text and "scenario straight" in text
     assert (tmp_path / "plots" / "episode-straight-split_merge-trajectory.png").is_file()
+
+
+def test_a_deleted_recording_is_recorded_again(tmp_path):
+    suite = SuiteConfig(scenarios=("straight",), seeds=1, localizers=("odometry",),
+                        modes=("replay",), max_steps=20)
+    opts = CommonOptions(out=tmp_path, jobs=1)
+    first = run_suite(suite, opts)
+    path = tmp_path / first[0]["config"]["trajectory"]
+    sha = Trajectory.load(path).content_hash()
+    path.unlink()
+    again = run_suite(suite, opts)
+    assert Trajectory.load(path).content_hash() == sha
+    assert canonical_json(again[0]["result"]) == canonical_json(first[0]["result"])  # nan-safe

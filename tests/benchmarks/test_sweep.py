@@ -149,7 +149,7 @@ def test_processes_match_in_process(tmp_path):
 
 
 def test_ray_matches_local(tmp_path):
-    ray = pytest.importorskip("ray")
+    import ray  # the "ray" extra, part of the dev/test install
     local = run_sweep(dead_reckoning_task, configs(3), CommonOptions(out=tmp_path / "a", jobs=1))
     ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
     try:

@@ -79,7 +79,8 @@ def test_interrupted_record_keeps_every_finished_scan(device_url, tmp_path):
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:
-            if out.exists() and out.read_text().count("FLASER ") >= 3:
+            if out.exists() and sum(line.startswith("FLASER ")
+                                    for line in out.read_text().splitlines()) >= 3:
                 break
             time.sleep(0.05)
         proc.send_signal(signal.SIGINT)
@@ -103,18 +104,28 @@ def test_cli_reports_no_device(capsys):
     assert "error: no answer from an LMS 200" in capsys.readouterr().err
 
 
-def test_emulate_command_serves_tcp():
+@pytest.mark.parametrize("source", ["scenario", "log"])
+def test_emulate_command_serves_tcp(source, tmp_path):
+    from hardware.lms200.driver import LMS200
+    from hardware.logs import CarmenWriter
+
+    if source == "log":
+        with CarmenWriter(tmp_path / "one.clf") as w:
+            w.write_ranges(np.full(180, 2.5), Pose2D(), 1.0)
+        args = ["--log", str(tmp_path / "one.clf")]
+    else:
+        args = ["--scenario", "straight"]
     proc = subprocess.Popen(
-        [sys.executable, "-m", "hardware.lms200", "emulate", "--scenario", "straight", "--tcp", "0",
-         "--time-scale", "20", "--duration", "20"], stdout=subprocess.PIPE, text=True)
+        [sys.executable, "-m", "hardware.lms200", "emulate", *args, "--tcp", "0",
+         "--time-scale", "20", "--duration", "30"], stdout=subprocess.PIPE, text=True)
     try:
         url = proc.stdout.readline().strip()
         assert url.startswith("socket://127.0.0.1:")
-        from hardware.lms200.driver import LMS200
-
         with LMS200(url, settle=0.02) as lms:
             scan = lms.read_scan()
-        assert scan.n_beams == 181 and scan.ranges[0] == pytest.approx(1.0, abs=1e-3)
+        assert scan.n_beams == 181
+        # straight corridor from its start: the right wall is 1 m away; the log: 2.5 m
+        assert scan.ranges[0] == pytest.approx(1.0 if source == "scenario" else 2.5, abs=1e-3)
     finally:
         proc.terminate()
         proc.wait(timeout=10)

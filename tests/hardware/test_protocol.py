@@ -230,7 +230,18 @@ def test_parser_finds_reply_hidden_in_a_cut_scan():
     telegrams = [e for e in events if isinstance(e, p.Telegram)]
     assert [t.code for t in telegrams] == [0xBA, 0xB0]
     assert telegrams[0].encode() == ba and telegrams[1].encode() == scan
-    assert p.Ack() in events and parser.crc_errors >= 1
+    assert parser.crc_errors >= 1
+
+
+def test_parser_ignores_ack_nak_bytes_inside_a_rejected_window():
+    """Value bytes 06h/15h of a cut scan are data: they must not read as ACK/NAK."""
+    scan = p.MeasuredValues(np.full(181, 0x1515, dtype=np.uint16), "mm").encode()
+    reply = hexbytes(DEVICE_VECTORS["A0 ok"])
+    parser = p.TelegramParser()
+    events = parser.feed(scan[:200] + bytes([p.ACK]) + reply) + parser.timeout()
+    assert events == [p.decode(reply)]
+    fresh = parser.feed(b"\x15")
+    assert fresh == [p.Nak()]  # a NAK on a clean line still counts
 
 
 def test_parser_hostile_length_is_bounded_and_times_out():

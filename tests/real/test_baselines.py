@@ -136,7 +136,7 @@ def test_icp_parameters_are_validated():
 def test_icp_on_intel_excerpt_agrees_with_ground_truth(params, excerpt_log, excerpt_relations):
     log = read_carmen(excerpt_log)
     rel = read_relations(excerpt_relations)
-    poses, ok, _ = replay_localizer(localizers.make("icp", **params), log.laser,
+    poses, ok, _, _ = replay_localizer(localizers.make("icp", **params), log.laser,
                                     log.laser.odom_pose)
     score = score_relations(log.laser.stamp, poses, rel)
     odometry = score_relations(log.laser.stamp, log.laser.odom_pose, rel)

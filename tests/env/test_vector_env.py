@@ -1,0 +1,121 @@
+"""CorridorVectorEnv: make_vec, batched spaces, autoreset, determinism, agreement with the env."""
+
+import math
+
+import gymnasium
+import numpy as np
+import pytest
+
+import corridor_env
+from corridor_env.env import CorridorEnv
+from corridor_env.geometry import Pose2D
+from corridor_env.vector_env import CorridorVectorEnv
+
+EXACT = {"laser_config": {"sigma": 0.0, "systematic_error": 0.0},
+         "odometry_config": {"slip": 0.0, "wheel_diameter_error": 0.0, "track_width_error": 0.0}}
+FIXED = """
+name = "fixed"
+[[corridor]]
+path = [[0.0, 0.0], [30.0, 0.0]]
+width = 3.0
+[start]
+pose = [2.0, 0.3, 0.05]
+[goal]
+position = [28.0, 0.0]
+"""
+
+
+def test_make_vec_gives_the_batched_env_with_the_time_limit():
+    venv = gymnasium.make_vec(corridor_env.ENV_ID, num_envs=3, scenario="l_turn")
+    assert isinstance(venv, CorridorVectorEnv) and venv.num_envs == 3
+    assert venv.max_episode_steps == 1000
+    obs, info = venv.reset(seed=0)
+    assert venv.observation_space.contains(obs)
+    assert obs["scan"].shape == (3, 181) and info["pose"].shape == (3, 3)
+    obs, reward, term, trunc, info = venv.step(venv.action_space.sample())
+    assert venv.observation_space.contains(obs)
+    assert reward.shape == term.shape == trunc.shape == (3,)
+    assert info["_pose"].all()
+
+
+def test_same_seed_same_batches():
+    actions = np.random.default_rng(0).uniform(-1, 1, (100, 4, 2))
+    runs = []
+    for _ in range(2):
+        venv = CorridorVectorEnv(4, scenario="cluttered", max_episode_steps=30)
+        obs, _ = venv.reset(seed=5)
+        trace = [obs["scan"].copy()]
+        for a in actions:
+            trace.append(venv.step(a)[0]["scan"].copy())
+        runs.append(np.array(trace))
+    np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def test_batched_scans_equal_the_world_ray_cast_at_each_pose():
+    # default 80 m cm mode without errors: readings are the exact ranges rounded to 1 cm
+    venv = CorridorVectorEnv(5, scenario="open_doors", **EXACT)
+    obs, info = venv.reset(seed=2)
+    for _ in range(5):
+        obs, *_, info = venv.step(np.full((5, 2), 0.3))
+    laser = venv.laser
+    for k in range(5):
+        exact, _ = laser.true_ranges(venv.world, Pose2D(*info["pose"][k]))
+        ok = np.isfinite(exact)
+        assert np.all(np.abs(obs["scan"][k][ok] - exact[ok]) <= 0.005 + 1e-5)
+
+
+def test_robot_motion_matches_the_single_env(tmp_path):
+    path = tmp_path / "fixed.toml"
+    path.write_text(FIXED)
+    venv = CorridorVectorEnv(3, scenario=path, **EXACT)
+    env = CorridorEnv(scenario=path, **EXACT)
+    venv.reset(seed=0)
+    env.reset(seed=0)
+    actions = np.random.default_rng(1).uniform(0.0, 0.8, (30, 2))
+    for a in actions:
+        _, _, vterm, _, vinfo = venv.step(np.tile(a, (3, 1)))
+        _, _, term, _, info = env.step(a)
+        assert not term and not vterm.any()
+        for k in range(3):
+            assert Pose2D(*vinfo["pose"][k]).is_close(info["pose"], atol=1e-9)
+            assert Pose2D(*vinfo["odom_pose"][k]).is_close(info["odom_pose"], atol=1e-9)
+
+
+def test_autoreset_next_step_restarts_a_finished_sub_env():
+    venv = CorridorVectorEnv(2, scenario="straight")
+    venv.reset(seed=3)
+    into_wall = np.array([[1.0, 0.5], [0.2, 0.2]])  # sub-env 0 curves into a wall
+    for _ in range(60):
+        obs, reward, term, trunc, info = venv.step(into_wall)
+        if term[0]:
+            break
+    assert term[0] and info["collision"][0]
+    obs, reward, term, trunc, info = venv.step(np.array([[1.0, 1.0], [0.2, 0.2]]))
+    assert reward[0] == 0.0 and not term[0] and not trunc[0]
+    np.testing.assert_array_equal(obs["odometry"][0], np.zeros(3, np.float32))
+    assert info["sim_time"][0] == 0.0 and info["sim_time"][1] > 1.0
+
+
+def test_truncation_at_max_episode_steps():
+    venv = CorridorVectorEnv(2, scenario="straight", max_episode_steps=3)
+    venv.reset(seed=0)
+    flags = [venv.step(np.zeros((2, 2)))[3].tolist() for _ in range(4)]
+    assert flags == [[False, False], [False, False], [True, True], [False, False]]
+
+
+@pytest.mark.parametrize("bad", [np.zeros((3, 2)), np.zeros(2), [[np.nan, 0.0], [0.0, 0.0]]])
+def test_bad_batched_actions_raise(bad):
+    venv = CorridorVectorEnv(2)
+    venv.reset(seed=0)
+    with pytest.raises(ValueError, match="actions"):
+        venv.step(bad)
+
+
+def test_constructor_validates():
+    with pytest.raises(ValueError, match="num_envs"):
+        CorridorVectorEnv(0)
+    with pytest.raises(ValueError, match="render"):
+        CorridorVectorEnv(2, render_mode="human")
+    with pytest.raises(ValueError, match="max_episode_steps"):
+        CorridorVectorEnv(2, max_episode_steps=0)
+    assert math.isclose(CorridorVectorEnv(2).dt, 0.1)

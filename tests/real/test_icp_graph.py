@@ -1,0 +1,82 @@
+"""The pose graph and the loop-closing ICP localizer."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import localizers
+from benchmarks.real_data import replay_localizer
+from benchmarks.relations import score_relations
+from corridor_env.geometry import Pose2D, compose_arrays, relative_arrays, wrap_angle
+from hardware.logs import read_carmen, read_relations
+from localizers.icp_graph import ICPGraphLocalizer
+from localizers.pose_graph import edge_errors, optimize
+
+
+def _loop(n: int = 24) -> np.ndarray:
+    """Poses around a circle of radius 3 m, heading along it."""
+    phi = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    return np.column_stack([3 * np.cos(phi), 3 * np.sin(phi), wrap_angle(phi + np.pi / 2)])
+
+
+def test_pose_graph_recovers_consistent_poses_from_a_drifted_start():
+    truth = _loop()
+    n = truth.shape[0]
+    a = np.r_[np.arange(n - 1), n - 1, 0]
+    b = np.r_[np.arange(1, n), 0, n // 2]
+    z = relative_arrays(truth[b], truth[a])
+    np.testing.assert_allclose(edge_errors(truth, a, b, z), 0.0, atol=1e-12)
+    # dead reckoning with a heading bias, then the loop edges pull it back
+    biased = z.copy()
+    biased[: n - 1, 2] += 0.03
+    start = [truth[0]]
+    for d in biased[: n - 1]:
+        start.append(compose_arrays(start[-1], d))
+    w = np.tile([1e4, 1e4, 1e5], (a.size, 1))
+    x = optimize(np.array(start), a, b, z, w, iterations=20)
+    np.testing.assert_allclose(x, truth, atol=1e-6)
+
+
+def test_pose_graph_robust_loop_edge_is_down_weighted():
+    truth = _loop(12)
+    n = truth.shape[0]
+    a, b = np.r_[np.arange(n - 1), 0], np.r_[np.arange(1, n), n // 2]
+    z = relative_arrays(truth[b], truth[a])
+    z[-1] += [2.0, -1.0, 0.5]  # a wrong loop closure
+    w = np.tile([1e4, 1e4, 1e5], (a.size, 1))
+    robust = np.r_[np.zeros(n - 1), 1.0]
+    x = optimize(truth.copy(), a, b, z, w, robust_scale=robust, iterations=20)
+    assert np.abs(x - truth).max() < 0.05
+
+
+def test_icp_graph_closes_loops_in_a_room(ray_cast, room):
+    loc = ICPGraphLocalizer(node_distance_m=0.3, loop_min_age_nodes=5, loop_radius_m=1.5)
+    poses = []
+    pose = Pose2D(-1.5, -1.5, 0.0)
+    loc.reset(ray_cast(room, pose), pose)
+    poses.append(pose)
+    steps = [Pose2D(0.1, 0.0, 0.0)] * 30 + [Pose2D(0.05, 0.0, np.pi / 20)] * 20
+    for _ in range(2):
+        for d in steps:
+            pose = pose.compose(d)
+            poses.append(pose)
+            est = loc.update(ray_cast(room, pose), Pose2D(d.x * 1.03, d.y, d.theta + 0.004))
+            assert est.ok, est.reason
+    assert loc.loops > 0
+    refined = loc.refined_trajectory()
+    truth = np.array([p.as_array() for p in poses])
+    assert refined.shape == truth.shape
+    assert np.abs(refined[:, :2] - truth[:, :2]).max() < 0.02
+    with pytest.raises(ValueError, match="loop_min_matched"):
+        ICPGraphLocalizer(loop_min_matched=2.0)
+
+
+def test_icp_graph_on_intel_excerpt(excerpt_log, excerpt_relations):
+    log, rel = read_carmen(excerpt_log), read_relations(excerpt_relations)
+    assert "icp_graph" in localizers.available()
+    online, ok, _, refined = replay_localizer(localizers.make("icp_graph"), log.laser,
+                                              log.laser.odom_pose)
+    assert ok.all() and refined is not None and refined.shape == online.shape
+    score = score_relations(log.laser.stamp, refined, rel)
+    assert score.trans.mean < 0.025 and score.rot_deg.mean < 0.4
