@@ -1,7 +1,9 @@
 """Compare the planners in the closed loop: scenarios x seeds x planners.
 
 Every run is one `corridor_env.loop` episode (localize -> plan -> control -> step) with
-the same localizer for every planner, so the figures differ by the planner. Scored per
+the same localizer for every planner, by default the ``ground_truth`` oracle, so the
+figures differ by the planner alone (``--localizer split_merge`` puts a real localizer's
+errors into the loop). Scored per
 run (design section 7): success, collisions, path length over the shortest
 collision-free path (a visibility graph on the episode's free space shrunk by half the
 robot's width, shapely + scipy's Dijkstra; for a successful run, to where the robot
@@ -30,6 +32,7 @@ from benchmarks.report import Column, format_table, summarize
 from benchmarks.sweep import run_check, run_sweep
 from benchmarks.trajectories import scenario_hash
 from corridor_env import scenarios
+from corridor_env.loop import GROUND_TRUTH
 
 __all__ = ["add_arguments", "run", "planner_task", "shortest_path_length", "suite_configs"]
 
@@ -78,7 +81,7 @@ def planner_task(config: dict[str, Any], root: str) -> dict[str, Any]:
 
     if scenario_hash(config["scenario"]) != config["scenario_hash"]:
         raise ValueError(f"scenario {config['scenario']!r} changed since this config was made")
-    env = gymnasium.make(ENV_ID, scenario=config["scenario"])
+    env = gymnasium.make(ENV_ID, scenario=config["scenario"], max_episode_steps=config["max_steps"])
     try:
         res = run_episode(env=env, scenario=config["scenario"], localizer=config["localizer"],
                           planner=config["planner"], use_map=config["use_map"],
@@ -141,12 +144,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="seeds per scenario (default 10; --quick: 3)")
     parser.add_argument("--planners", nargs="+", default=None, metavar="NAME",
                         help="planners to compare (default: every available one)")
-    parser.add_argument("--localizer", default="split_merge",
-                        help="the localizer every planner runs with (default: %(default)s)")
+    parser.add_argument("--localizer", default=GROUND_TRUTH,
+                        help="the localizer every planner runs with (default: %(default)s, the "
+                             "oracle that hands the planner the true pose; any localizer name "
+                             "puts its errors into the loop)")
     parser.add_argument("--use-map", action="store_true",
                         help="give the scenario's walls to the planners that take a map")
     parser.add_argument("--max-steps", type=int, default=None, metavar="N",
-                        help="control steps (0.1 s) per episode (default 1000; --quick: 600)")
+                        help="control steps (0.1 s) per episode (default 2000; --quick: 600)")
 
 
 def _rows(records: list[dict[str, Any]], group_by: list[str]) -> list[dict[str, Any]]:
@@ -216,7 +221,7 @@ def run(args: argparse.Namespace) -> int:
     scenario_names = args.scenarios or (list(QUICK_SCENARIOS) if opts.quick else scenarios.available())
     planner_names = args.planners or planners.available()
     seeds = args.seeds if args.seeds is not None else (3 if opts.quick else 10)
-    max_steps = args.max_steps if args.max_steps is not None else (600 if opts.quick else 1000)
+    max_steps = args.max_steps if args.max_steps is not None else (600 if opts.quick else 2000)
     configs = suite_configs(scenario_names, seeds, planner_names, args.localizer, args.use_map,
                             max_steps)
     records = run_sweep(planner_task, configs, opts, desc="planners")

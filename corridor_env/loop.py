@@ -61,8 +61,8 @@ class LoopConfig:
     The planner's ``laser_mount``, ``robot_radius`` (half the footprint's diagonal) and
     ``goal_tolerance`` default to the env's laser, robot and goal tolerance, and so does a
     localizer's ``laser_mount``. ``use_map``: give the scenario's walls to the planner as ``walls`` (for planners that
-    take a map). ``max_steps``: a step limit below the env's own time limit (None: the
-    env's). ``stop_on_stuck``: end the episode when the planner reports stuck.
+    take a map). ``max_steps``: the episode's step limit (None: the env's TimeLimit; an
+    env made here gets ``max_episode_steps=max_steps``). ``stop_on_stuck``: end the episode when the planner reports stuck.
     ``success_radius`` [m]: the true final distance to the goal that counts as success
     (None: the planner's goal tolerance plus 0.25 m of localization slack).
     ``render_mode``: None, ``"human"`` or ``"rgb_array"``. ``env_kwargs``: passed to
@@ -299,8 +299,10 @@ def run_episode(config: LoopConfig | Mapping[str, Any] | None = None, *, env: An
     cfg = build(LoopConfig, config, **overrides)
     own_env = env is None
     if own_env:
-        env = gymnasium.make(ENV_ID, scenario=cfg.scenario, render_mode=cfg.render_mode,
-                             **dict(cfg.env_kwargs))
+        kwargs = dict(cfg.env_kwargs)
+        if cfg.max_steps is not None:
+            kwargs.setdefault("max_episode_steps", cfg.max_steps)  # the loop's limit rules
+        env = gymnasium.make(ENV_ID, scenario=cfg.scenario, render_mode=cfg.render_mode, **kwargs)
     try:
         options: dict[str, Any] = {} if own_env else {"scenario": cfg.scenario}
         if cfg.start is not None:

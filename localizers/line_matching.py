@@ -46,7 +46,7 @@ class LineMatchingParams:
     """
 
     length_tolerance: float = 0.5
-    length_ratio: float = 0.0
+    length_ratio: float = 0.1
     angle_tolerance: float = math.radians(3.0)
     max_rotation: float = math.radians(30.0)
     max_offset: float = 0.5

@@ -162,3 +162,18 @@ def test_animation_has_one_frame_per_every_steps(tmp_path):
         assert image.n_frames == 3  # steps 0, 5, 10
     with pytest.raises(ValueError, match="refusing to overwrite"):
         animate_episode(result, gif)
+
+
+def test_the_ground_truth_oracle_hands_the_planner_the_true_pose():
+    result = run_episode(localizer="ground_truth", seed=2, max_steps=40, **SHORT)
+    np.testing.assert_array_equal(result.trace.estimate, result.trace.true_pose)
+    assert result.loc_error_max_m == 0.0 and result.steps == 40
+    with pytest.raises(ValueError, match="takes no localizer_params"):
+        run_episode(localizer="ground_truth", localizer_params={"x": 1}, max_steps=2, **SHORT)
+
+
+def test_max_steps_above_the_env_time_limit_is_honoured():
+    result = run_episode(localizer="ground_truth", seed=0, max_steps=1005,
+                         scenario="u_trap", planner="potential_field", stop_on_stuck=False)
+    assert result.outcome == "time limit" and result.steps == 1005
+    assert result.trace.stuck[1:].any()  # it kept reporting the trap, and was not stopped
