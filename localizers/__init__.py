@@ -23,6 +23,7 @@ registry: Registry[Localizer] = Registry(
         "wall_distance": "localizers.wall_distance:WallDistanceLocalizer",
         "odometry": "localizers.odometry:OdometryLocalizer",
         "icp": "localizers.icp:ICPLocalizer",
+        "icp_graph": "localizers.icp_graph:ICPGraphLocalizer",
     },
 )
 

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from corridor_env.config import require_non_negative, require_positive, require_range
+from corridor_env.config import require_positive, require_range
 from corridor_env.geometry import Pose2D, Scan
 from localizers.association import AssociationParams, distance_angle
 from localizers.base import Estimate, Localizer
@@ -40,9 +40,7 @@ class LineMatchingParams:
     ``max_jump`` [m]: an estimate farther than this from the odometry increment (or from
     no motion, without odometry) is rejected as a wrong association.
     ``laser_mount``: the sensor's pose in the robot frame (Pose2D or (x [m], y [m],
-    theta [rad])). ``keyframe_distance`` [m], ``keyframe_angle`` [rad]: keep matching
-    against the same reference scan until the robot has moved this far from it (0: every
-    scan is matched against the previous one, as in the thesis).
+    theta [rad])).
     """
 
     length_tolerance: float = 0.5
@@ -55,12 +53,9 @@ class LineMatchingParams:
     points_per_segment: int = 10
     max_jump: float = 0.5
     laser_mount: Pose2D = Pose2D()
-    keyframe_distance: float = 0.0
-    keyframe_angle: float = 0.0
 
     def __post_init__(self) -> None:
         as_mount(self)
-        require_non_negative(self, "keyframe_distance", "keyframe_angle")
         self.association  # validates the D&A fields  # noqa: B018
         require_positive(self, "max_jump")
         require_range(self, "points_per_segment", 2, 10_000)
@@ -80,21 +75,10 @@ class LineMatchingParams:
 
 
 class LineMatchingLocalizer(Localizer):
-    """Line segments -> D&A association -> motion between scans -> composed pose.
-
-    The reference scan is the previous one (the thesis's consecutive scans) unless
-    ``keyframe_distance`` / ``keyframe_angle`` are set: the reference is then kept until the
-    robot has moved that far from it (or an update fails), so the errors of the many small
-    scan-to-scan motions do not add up.
-    """
+    """Line segments -> D&A association -> motion between scans -> composed pose."""
 
     def _reset(self, scan: Scan, pose: Pose2D) -> None:
-        self._start_reference(self._extract(scan), pose)
-
-    def _start_reference(self, segments: tuple[LineSegment, ...], pose: Pose2D) -> None:
-        self._segments = segments
-        self._reference_pose = pose
-        self._since_reference = Pose2D()  # sensor motion from the reference's pose
+        self._segments = self._extract(scan)
 
     @abstractmethod
     def _extract(self, scan: Scan) -> tuple[LineSegment, ...]:
@@ -110,8 +94,7 @@ class LineMatchingLocalizer(Localizer):
         previous, segments = self._segments, self._extract(scan)
         info: dict[str, Any] = {"n_features": len(segments)}
         mount = params.laser_mount
-        prior = self._since_reference.compose(
-            sensor_motion(odom if odom is not None else Pose2D(), mount))
+        prior = sensor_motion(odom if odom is not None else Pose2D(), mount)
         reason = ""
         if len(segments) < 2 or len(previous) < 2:
             reason = f"too few line features ({len(previous)} before, {len(segments)} now)"
@@ -124,16 +107,10 @@ class LineMatchingLocalizer(Localizer):
             if math.hypot(delta.x - prior.x, delta.y - prior.y) > params.max_jump:
                 reason = (f"estimated motion {delta} is more than max_jump={params.max_jump} m "
                           f"from the prior {prior}")
+        self._segments = segments  # the reference of the next update
         if reason:
-            estimate = self.carry_forward(odom, reason, features=segments, info=info)
-            self._start_reference(segments, estimate.pose)
-            return estimate
-        pose = self._reference_pose.compose(robot_motion(delta, mount))
-        if (math.hypot(delta.x, delta.y) >= params.keyframe_distance
-                or abs(delta.theta) >= params.keyframe_angle):
-            self._start_reference(segments, pose)
-        else:
-            self._since_reference = delta
+            return self.carry_forward(odom, reason, features=segments, info=info)
+        pose = self._pose.compose(robot_motion(delta, mount))
         unobservable = () if assoc.crossing else (
             unobservable_axis(segments[assoc.pairs[0][1]].transformed(Pose2D(0, 0, mount.theta))),)
         return Estimate(pose=pose, features=segments, unobservable=unobservable, info=info)
