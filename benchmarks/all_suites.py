@@ -59,9 +59,12 @@ def run(args: argparse.Namespace) -> int:
         module = importlib.import_module(module_name)
         parser = argparse.ArgumentParser(prog=f"python -m benchmarks {name}")
         module.add_arguments(parser)
+        suite_args, ignored = parser.parse_known_args(argv)
+        if ignored:
+            print(f"({name} takes no {' '.join(a for a in ignored if a.startswith('--'))})")
         start = time.perf_counter()
         try:
-            status = int(module.run(parser.parse_args(argv)) or 0)
+            status = int(module.run(suite_args) or 0)
         except Exception:  # one broken suite must not hide the others' results
             traceback.print_exc()
             status = 1

@@ -3,6 +3,7 @@ the targets of design section 8, paired comparisons, ``summary.json`` and PNG pl
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -114,6 +115,22 @@ def timing_rows(runs: Sequence[Mapping[str, Any]], order: Sequence[str]) -> list
     return rows
 
 
+def outcome_counts(runs: Sequence[Mapping[str, Any]]) -> dict[str, int]:
+    """How the closed-loop episodes ended: outcome -> count."""
+    counts: dict[str, int] = {}
+    for r in runs:
+        if r["config"]["mode"] == "closed_loop":
+            counts[r["result"]["outcome"]] = counts.get(r["result"]["outcome"], 0) + 1
+    return dict(sorted(counts.items()))
+
+
+def _load_note() -> str:
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    return (f"(wall-clock times measured inside the sweep workers, load average {load:.1f} on "
+            f"{os.cpu_count()} CPUs: noisy on a busy machine; `python -m benchmarks speed` "
+            f"measures them in isolation)")
+
+
 def comparison_rows(runs: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     """Paired comparisons per mode and compared metric, on the same scenario and seed."""
     rows = []
@@ -174,9 +191,15 @@ def write_report(runs: Sequence[Mapping[str, Any]], out: str | Path,
                                   title=f"scenario {scenario} (mean ± std over seeds)"))
     overall = _ordered(_run_rows(summarize(runs, ["mode", "localizer"], METRICS)), order)
     parts.append(format_table(overall, RUN_COLUMNS, title="all scenarios"))
+    outcomes = outcome_counts(runs)
+    if outcomes:
+        parts.append("closed-loop outcomes: " + ", ".join(f"{k} {v}" for k, v in outcomes.items())
+                     + " (success: goal reached without collision; an episode stopped by "
+                       "--max-steps counts as 'time limit')")
     timing = timing_rows(runs, order)
     parts.append(format_table(timing, TIMING_COLUMNS,
-                              title="update time, all updates pooled, beside design section 8"))
+                              title="update time, all updates pooled, beside design section 8")
+                 + f"\n{_load_note()}")
     comparisons = comparison_rows(runs)
     printed = [row for row in comparisons if row["metric"] == COMPARED[0]]
     parts.append(format_table(printed, COMPARISON_COLUMNS,
@@ -187,6 +210,7 @@ def write_report(runs: Sequence[Mapping[str, Any]], out: str | Path,
         "per_scenario": per_scenario,
         "overall": overall,
         "timing": timing,
+        "closed_loop_outcomes": outcomes,
         "comparisons": comparisons,
         "records": [r["key"] for r in runs],
         "plots": [str(p.relative_to(out)) for p in made],

@@ -35,7 +35,7 @@ from benchmarks.relations import SHORT_GAP_S, score_relations
 from benchmarks.report import Column, format_table
 from benchmarks.sweep import run_check, run_sweep
 from corridor_env.geometry import Pose2D, relative_arrays
-from hardware.logs import CarmenLog, LaserMessages, read_carmen, read_relations, scan_of
+from hardware.logs import CarmenLog, LaserMessages, Relations, read_carmen, read_relations, scan_of
 from localizers.icp_graph import ICPGraphLocalizer
 
 __all__ = ["add_arguments", "run", "replay_task", "replay_localizer", "parse_spec",
@@ -108,7 +108,7 @@ def replay_localizer(localizer: localizers.Localizer, laser: LaserMessages, odom
     return poses, ok, elapsed, refined
 
 
-def _load(config: dict[str, Any]) -> tuple[CarmenLog, Any]:
+def _load(config: dict[str, Any]) -> tuple[CarmenLog, Relations]:
     log = read_carmen(config["log"])
     relations = read_relations(config["relations"])
     scans = config.get("scans")
@@ -135,7 +135,8 @@ def replay_task(config: dict[str, Any], root: str) -> dict[str, Any]:
         try:
             poses, ok, elapsed, refined = replay_localizer(localizers.make(name, **params),
                                                            log.laser, odom)
-        except Exception as exc:  # a broken localizer is reported, not fatal to the table
+        except Exception as exc:  # reported in the table, not fatal to it (its record stays:
+            # delete <out>/records/<key>.json to retry after a fix)
             return {"error": f"{type(exc).__name__}: {exc}", "scans": len(log.laser),
                     "relations": len(relations)}
     total = time.perf_counter() - start

@@ -12,6 +12,7 @@ Figures on a shared or busy machine are noisy: the load average is printed with 
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
 import os
 import time
@@ -37,6 +38,7 @@ N_VECTOR = 64
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The common options; only ``--quick`` and ``--out`` apply (timings run in one process)."""
     add_common_arguments(parser, "speed")
 
 
@@ -204,16 +206,17 @@ def _method_rows(reps: int, numpy20: float) -> tuple[list[dict[str, Any]], list[
     for name in names:
         try:
             loc = localizers.make(name)
+            loc.reset(first, pose=Pose2D())
+            # back and forth between the two scans, so every update has real work to do
+            pairs = itertools.cycle(((second, odom), (first, odom.inverse())))
 
-            def update(loc=loc) -> None:
-                loc.reset(first, pose=Pose2D())
-                loc.update(second, odom=odom)
+            def update(loc=loc, pairs=pairs) -> None:
+                scan, delta = next(pairs)
+                loc.update(scan, odom=delta)
 
-            reset_us, _ = median_us(lambda loc=loc: loc.reset(first, pose=Pose2D()),
-                                    max(reps // 20, 5))
-            med, p99 = median_us(update, max(reps // 20, 5))
-            rows.append({**_row(f"localizer {name}: update (181 beams)", med - reset_us,
-                                p99 - reset_us, numpy20, targets.get(name, "p99 <= 13300 us")),
+            med, p99 = median_us(update, max(reps // 10, 10))
+            rows.append({**_row(f"localizer {name}: update (181 beams)", med, p99, numpy20,
+                                targets.get(name, "p99 <= 13300 us")),
                          "numpy_us": numpy20})
         except Exception as exc:  # noqa: BLE001
             notes.append(f"localizer {name} not timed: {type(exc).__name__}: {exc}")
@@ -238,6 +241,8 @@ def _fmt(value: Any) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    if getattr(args, "check", None) is not None:
+        raise ValueError("speed: --check does not apply (timings are not reproducible records)")
     reps = 300 if args.quick else 3000
     out = Path(args.out)
     load = os.getloadavg() if hasattr(os, "getloadavg") else (math.nan,) * 3

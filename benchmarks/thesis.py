@@ -219,7 +219,8 @@ def figure_local_minimum(quick: bool, seed: int, path: Path) -> tuple[Path, dict
 
     p = planners.make("potential_field").params
     goal = np.asarray(result.goal, dtype=float)
-    xs, ys = np.linspace(0.2, 19.8, 99 if quick else 197), np.linspace(-5.8, 5.8, 59 if quick else 117)
+    xs = np.linspace(0.2, 19.8, 99 if quick else 197)
+    ys = np.linspace(-5.8, 5.8, 59 if quick else 117)
     potential = np.empty((len(ys), len(xs)))
     for iy, y in enumerate(ys):
         for ix, x in enumerate(xs):
@@ -264,8 +265,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"{'method':<28}{'measured':>24}{'thesis':>8}")
     for t in ("0.20", "0.10"):
         c = counts[f"split_merge_{t}"]
-        print(f"{'split & merge ' + t + ' m':<28}"
-              f"{str(c['vertices']) + ' vert / ' + str(c['segments']) + ' seg':>24}{c['thesis']:>8}")
+        measured = f"{c['vertices']} vert / {c['segments']} seg"
+        print(f"{'split & merge ' + t + ' m':<28}{measured:>24}{c['thesis']:>8}")
     c = counts["ransac_0.05_20"]
     print(f"{'RANSAC 0.05 m, 20 points':<28}"
           f"{str(c['lines']) + ' lines / ' + str(c['end_points']) + ' ends':>24}{c['thesis']:>8}")

@@ -26,7 +26,7 @@ __all__ = ["CorridorEnv", "RewardConfig", "RESET_OPTIONS", "POSITION_BOUND", "si
 RESET_OPTIONS = ("scenario", "start", "goal")
 POSITION_BOUND = 1000.0
 """[m] bound of the odometry and goal observations (values are clipped to it)."""
-_START_TRIES = 100
+START_TRIES = 100
 
 
 @dataclass(frozen=True)
@@ -193,14 +193,14 @@ class CorridorEnv(gymnasium.Env):
 
     def _sample_layout(self, start: Pose2D | None, goal: Any) -> Layout:
         """Draw a layout whose start leaves the robot's box wholly in free space."""
-        for _ in range(_START_TRIES):
+        for _ in range(START_TRIES):
             layout = self.scenario.sample(self.np_random, start=start, goal=goal)
             if fits(self.robot_config, layout.free_space, layout.start):
                 return layout
             if start is not None:
                 raise ValueError(f"reset option 'start' {start} puts the robot's box into a wall "
                                  f"in scenario {self.scenario.name!r}")
-        raise ValueError(f"scenario {self.scenario.name!r}: no start pose in {_START_TRIES} draws "
+        raise ValueError(f"scenario {self.scenario.name!r}: no start pose in {START_TRIES} draws "
                          "leaves the robot clear of the walls; reduce the start jitter")
 
     def _check_action(self, action: Any) -> tuple[float, float]:

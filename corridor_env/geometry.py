@@ -29,7 +29,7 @@ _TWO_PI = 2.0 * math.pi
 
 def wrap_angle(angle: ArrayLike) -> NDArray[np.float64] | float:
     """Wrap angles [rad] to (-pi, pi]; scalars stay Python floats, arrays stay arrays."""
-    if np.ndim(angle) == 0:
+    if isinstance(angle, float | int) or np.ndim(angle) == 0:  # floats first: the hot path
         a = math.fmod(float(angle) + math.pi, _TWO_PI)
         if a <= 0.0:
             a += _TWO_PI

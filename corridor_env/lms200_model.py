@@ -151,8 +151,9 @@ class SimulatedLMS200:
     """A simulated LMS 200 mounted on the robot (a `LaserSource`).
 
     ``measure(world, pose, stamp, rng)`` casts from the scanner's mount on the robot at
-    true pose ``pose`` into ``world`` (anything with `World.cast`; `World.robot_velocity`
-    is used for motion distortion when present) and applies the sensor model.
+    true pose ``pose`` into ``world`` (a `corridor_env.world.World`: its ``cast_beams``;
+    ``robot_velocity`` for motion distortion, ``segment_direction`` for weak echoes) and
+    applies the sensor model. ``bias`` holds the per-beam systematic offsets [m].
     """
 
     def __init__(self, config: LMS200Config | None = None) -> None:
@@ -169,7 +170,6 @@ class SimulatedLMS200:
         self._mount_c, self._mount_s = math.cos(self._mount.theta), math.sin(self._mount.theta)
         self._pose_buf = np.empty((4, 1))  # sensor x, y, cos, sin
         self._sensor_heading: float | NDArray[np.float64] = 0.0  # of the latest cast [rad]
-        self._index = np.empty(c.n_beams, dtype=np.int64)
         self._noise = np.empty(c.n_beams)
         self._invalid = np.empty(c.n_beams, dtype=np.bool_)
         self.cast_range = c.range_max + 1.0  # [m] noise may pull a slightly farther hit in range
@@ -204,6 +204,7 @@ class SimulatedLMS200:
         m = self._mount
         ct, st = math.cos(pose.theta), math.sin(pose.theta)
         r = np.empty(c.n_beams)
+        index = np.empty(c.n_beams, dtype=np.int64)
         if c.motion_distortion and hasattr(world, "robot_velocity"):
             vx, vy, w = world.robot_velocity()
             t = self._times
@@ -213,7 +214,7 @@ class SimulatedLMS200:
             py = pose.y + vy * t + sth * m.x + cth * m.y
             self._sensor_heading = th + m.theta
             world.cast_beams(px, py, np.cos(self._sensor_heading), np.sin(self._sensor_heading),
-                             self.beam_cos, self.beam_sin, True, self.cast_range, r, self._index)
+                             self.beam_cos, self.beam_sin, True, self.cast_range, r, index)
         else:
             p = self._pose_buf
             p[0, 0] = pose.x + ct * m.x - st * m.y
@@ -222,8 +223,8 @@ class SimulatedLMS200:
             p[3, 0] = st * self._mount_c + ct * self._mount_s
             self._sensor_heading = pose.theta + m.theta
             world.cast_beams(p[0], p[1], p[2], p[3], self.beam_cos, self.beam_sin, False,
-                             self.cast_range, r, self._index)
-        return r, self._index
+                             self.cast_range, r, index)
+        return r, index
 
     def readings(self, ranges: NDArray[np.float64], index: NDArray[np.int64],
                  heading: float | NDArray[np.float64], world, rng: np.random.Generator,
@@ -262,8 +263,12 @@ class SimulatedLMS200:
         r = np.empty(ranges.shape)  # fresh: callers keep it
         obs = np.empty(ranges.shape, dtype=np.float32)
         offsets = self.bias if bias is None else np.ascontiguousarray(bias, dtype=np.float64)
-        _quantize(ranges.reshape(-1), offsets.reshape(-1), noise.reshape(-1), c.sigma, c.range_step,
-                  c.range_max, invalid.reshape(-1), r.reshape(-1), obs.reshape(-1))
+        if single:
+            _quantize(ranges, offsets, noise, c.sigma, c.range_step, c.range_max, invalid, r, obs)
+        else:  # the kernel walks flat arrays (views of the batch)
+            _quantize(ranges.reshape(-1), offsets.reshape(-1), noise.reshape(-1), c.sigma,
+                      c.range_step, c.range_max, invalid.reshape(-1), r.reshape(-1),
+                      obs.reshape(-1))
         return r, obs
 
     def measure_with_observation(self, world, pose: Pose2D, stamp: float,

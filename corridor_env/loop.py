@@ -118,11 +118,11 @@ class Trace:
 
     ``time`` (N,) [s] sim time; ``true_pose``, ``estimate``, ``odometry`` (N, 3)
     [m, m, rad]; ``localizer_ok`` (N,); ``ranges`` (N, beams) [m] (REP-117);
-    ``command`` (N, 2) [m/s] the planner's world velocity (zero in the last row, which has
-    no command yet), ``stuck`` (N,); ``wheels`` (N, 2) [m/s] the commanded left/right
-    speeds; ``collision`` (N,); ``clearance`` (N,) [m] from the robot's footprint to the
-    nearest wall or mover; ``stage_time`` (N, 4) [s] wall time of localize, plan,
-    control and env.step that led to row k (zeros in row 0).
+    ``command`` (N, 2) [m/s] the planner's world velocity, ``stuck`` (N,) its stuck flag
+    and ``wheels`` (N, 2) [m/s] the commanded left/right speeds of the step that led to
+    row k (zeros in row 0); ``collision`` (N,); ``clearance`` (N,) [m] from the robot's
+    footprint to the nearest wall or mover; ``stage_time`` (N, 4) [s] wall time of
+    localize, plan, control and env.step of that step (zeros in row 0).
     """
 
     time: NDArray[np.float64]

@@ -96,8 +96,9 @@ class Odometry:
         """This step's ground-speed factors (left, right) in [0, 1] from wheel slip."""
         if self.config.slip == 0.0:
             return 1.0, 1.0
-        s = np.abs(rng.standard_normal(2)) * self.config.slip
-        return max(1.0 - float(s[0]), 0.0), max(1.0 - float(s[1]), 0.0)
+        slip = self.config.slip
+        return (max(1.0 - abs(rng.standard_normal()) * slip, 0.0),
+                max(1.0 - abs(rng.standard_normal()) * slip, 0.0))
 
     def advance(self, left_speed: float, right_speed: float, dt: float) -> None:
         """Turn the wheels at nominal surface speeds [m/s] for ``dt`` [s], count the ticks

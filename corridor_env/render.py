@@ -8,6 +8,7 @@ driver is selected (``SDL_VIDEODRIVER=dummy``).
 from __future__ import annotations
 
 import math
+import os
 from typing import Any
 
 import numpy as np
@@ -30,6 +31,7 @@ class Renderer:
     """Draws a `CorridorEnv`'s world, robot, scan and goal."""
 
     def __init__(self, mode: str, fps: int) -> None:
+        os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
         try:
             import pygame
         except ImportError as exc:  # the render extra is not installed
@@ -86,8 +88,7 @@ class Renderer:
         pg.draw.line(surface, _BACKGROUND, nose[0], nose[1], 2)
         if self.mode == "human":
             if self._window is None:
-                pg.init()
-                pg.display.init()
+                pg.display.init()  # display only: no audio or other pygame modules
                 self._window = pg.display.set_mode(self._size)
                 pg.display.set_caption(f"corridor_env: {env.scenario.name}")
                 self._clock = pg.time.Clock()
@@ -104,5 +105,4 @@ class Renderer:
         """Close the window, if one is open."""
         if self._window is not None:
             self._pg.display.quit()
-            self._pg.quit()
             self._window = None

@@ -86,7 +86,8 @@ class Robot:
         self.ground_scale = (1.0, 1.0)
         self.true_track = config.track_width
         self.collided = False
-        world.space.on_collision(ROBOT_COLLISION_TYPE, None, begin=self._on_contact)
+        # every substep while touching (as the vector env reads the active arbiters)
+        world.space.on_collision(ROBOT_COLLISION_TYPE, None, pre_solve=self._on_contact)
 
     def _on_contact(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
         self.collided = True
@@ -96,11 +97,6 @@ class Robot:
         """True pose of the box centre (world frame)."""
         x, y = self.body.position
         return Pose2D(x, y, self.body.angle)
-
-    def pose_tuple(self) -> tuple[float, float, float]:
-        """True pose as a plain (x, y, theta) tuple, theta wrapped to (-pi, pi]."""
-        x, y = self.body.position
-        return x, y, math.remainder(self.body.angle, 2.0 * math.pi)
 
     def command(self, left: float, right: float, dt: float) -> tuple[float, float]:
         """Move the wheel speeds toward the command (clipped to the motor limit) within

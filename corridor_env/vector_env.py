@@ -28,7 +28,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from corridor_env.config import build
-from corridor_env.env import POSITION_BOUND, RewardConfig, single_spaces
+from corridor_env.env import POSITION_BOUND, START_TRIES, RewardConfig, single_spaces
 from corridor_env.geometry import Pose2D, wrap_angle
 from corridor_env.lms200_model import LMS200Config, SimulatedLMS200
 from corridor_env.odometry import BatchOdometry, OdometryConfig
@@ -38,7 +38,6 @@ from corridor_env.world import ROBOT_COLLISION_TYPE, World
 
 __all__ = ["CorridorVectorEnv"]
 
-_START_TRIES = 100
 _SET_FIELDS = pb.BodyFields.VELOCITY | pb.BodyFields.ANGULAR_VELOCITY
 _GET_FIELDS = pb.BodyFields.POSITION | pb.BodyFields.ANGLE | pb.BodyFields.VELOCITY
 _ARBITER_FIELDS = pb.ArbiterFields.BODY_A_ID | pb.ArbiterFields.BODY_B_ID
@@ -151,19 +150,19 @@ class CorridorVectorEnv(VectorEnv):
         layout = self.world.layout
         cfg = self.odometry_config
         for k in which:
-            for _ in range(_START_TRIES):
+            for _ in range(START_TRIES):
                 start = self.scenario.draw_start(rng)
                 if fits(self.robot_config, layout.free_space, start):
                     break
             else:
-                raise ValueError(f"scenario {self.scenario.name!r}: no start pose in {_START_TRIES} "
+                raise ValueError(f"scenario {self.scenario.name!r}: no start pose in {START_TRIES} "
                                  "draws leaves the robot clear of the walls")
-            for _ in range(_START_TRIES):
+            for _ in range(START_TRIES):
                 goal = self.scenario.draw_goal(rng)
                 if layout.free_space.contains(shapely.Point(goal)):
                     break
             else:
-                raise ValueError(f"scenario {self.scenario.name!r}: no goal in {_START_TRIES} draws "
+                raise ValueError(f"scenario {self.scenario.name!r}: no goal in {START_TRIES} draws "
                                  "lies in free space")
             body = self._bodies[k]
             body.position = (start.x, start.y)
@@ -268,7 +267,7 @@ class CorridorVectorEnv(VectorEnv):
         space = world.space
         substeps = self.robot_config.substeps
         h = self.dt / substeps
-        targets = [m.aim(self.dt) for m in world.movers]
+        targets = world.aim_movers(self.dt)
         collided = np.zeros(self.num_envs, dtype=bool)
         rows = self._robot_rows
         buf = self._set_buf
@@ -292,11 +291,7 @@ class CorridorVectorEnv(VectorEnv):
             self._buffer.clear()
             pb.get_space_bodies(space, pb.BodyFields.ANGLE, self._buffer)
             theta = np.frombuffer(self._buffer.float_buf(), dtype=np.float64)[rows]
-        for m, t in zip(world.movers, targets, strict=True):
-            m.body.position = t
-            space.reindex_shapes_for_body(m.body)
-        if world.movers:
-            world._update_moving_segments()
+        world.place_movers(targets)
         self._buffer.clear()
         pb.get_space_bodies(space, _GET_FIELDS, self._buffer)
         state = np.frombuffer(self._buffer.float_buf(), dtype=np.float64).reshape(self._n_bodies, -1)

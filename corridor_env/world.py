@@ -2,8 +2,9 @@
 
 A `World` is built from one episode's `Layout` (shapely walls, start, goal, movers). It
 owns the pymunk space the robot drives in and the `SegmentGrid` the lasers ray-cast
-against. Lasers only need `World.cast` (rays from points at world angles), so anything
-with that method can stand in for a world (the hardware emulator uses this class).
+against (`cast`, `cast_pose`, and the hot-path `cast_beams`); the robot itself is not
+among the segments, so a laser never sees its own robot. The hardware emulator uses
+this class too, without a robot.
 """
 
 from __future__ import annotations
@@ -59,6 +60,7 @@ class World:
         if isinstance(layout, Scenario):
             layout = layout.sample(None)
         self.layout = layout
+        shapely.prepare(layout.free_space)  # fast repeated contains() for start draws
         self.segments = layout.segments()
         self.grid = SegmentGrid(self.segments, cell=grid_cell)
         self.space = pymunk.Space()
@@ -104,23 +106,31 @@ class World:
         view.flags.writeable = False
         return view
 
+    def aim_movers(self, dt: float) -> list[tuple[float, float]]:
+        """Give every mover the velocity that walks it to its next path point in ``dt``
+        [s]; returns those points for `place_movers`."""
+        return [m.aim(dt) for m in self.movers]
+
+    def place_movers(self, targets: list[tuple[float, float]]) -> None:
+        """Put the movers exactly on their path points after a step (no drift) and
+        refresh their ray-cast segments."""
+        for m, t in zip(self.movers, targets, strict=True):
+            m.body.position = t
+            self.space.reindex_shapes_for_body(m.body)
+        if self.movers:
+            self._update_moving_segments()
+
     def step(self, dt: float, substeps: int) -> None:
         """Advance physics by ``dt`` [s] in ``substeps`` pymunk steps; the robot (if any)
         sets its own velocities through ``robot.before_substep``."""
-        targets = [m.aim(dt) for m in self.movers]
+        targets = self.aim_movers(dt)
         h = dt / substeps
         robot = self.robot
         for _ in range(substeps):
             if robot is not None:
                 robot.before_substep(h)
             self.space.step(h)
-        for m, t in zip(self.movers, targets, strict=True):
-            m.body.position = t
-        if self.movers:
-            self.space.reindex_shapes_for_body(self.movers[0].body)
-            for m in self.movers[1:]:
-                self.space.reindex_shapes_for_body(m.body)
-            self._update_moving_segments()
+        self.place_movers(targets)
         self.time += dt
 
     def cast(
@@ -163,11 +173,3 @@ class World:
             return 0.0, 0.0, 0.0
         vx, vy = self.robot.body.velocity
         return float(vx), float(vy), float(self.robot.body.angular_velocity)
-
-    def contains(self, x: float, y: float) -> bool:
-        """True when the point [m] is in free space."""
-        return bool(shapely.contains_xy(self.layout.free_space, x, y))
-
-    def clearance(self, x: float, y: float) -> float:
-        """Distance [m] from the point to the nearest wall or obstacle edge."""
-        return float(shapely.distance(self.layout.walls, shapely.Point(x, y)))

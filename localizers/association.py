@@ -54,7 +54,7 @@ class AssociationParams:
     max_rotation: float = math.radians(30.0)
     max_offset: float = 0.5
     min_crossing: float = math.radians(20.0)
-    min_crossing_length: float = 0.5
+    min_crossing_length: float = 1.0
 
     def __post_init__(self) -> None:
         require_positive(self, "length_tolerance", "angle_tolerance")
@@ -130,6 +130,7 @@ def distance_angle(
         pick = crossing if crossing.any() else valid
         k = int(np.argmax(pick))  # candidates are sorted longest first
         return Association(
-            pairs=((int(i), int(j)), (int(cand_i[k]), int(cand_j[k]))), crossing=bool(crossing.any())
+            pairs=((int(i), int(j)), (int(cand_i[k]), int(cand_j[k]))),
+            crossing=bool(crossing.any()),
         )
     return None

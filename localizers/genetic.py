@@ -1,10 +1,9 @@
 """The genetic algorithm of thesis 4.5, minimizing eq. 4.2 over matched point pairs.
 
 ``E(dtheta, tx, ty) = (1/N) sum_i || q_i - (R(dtheta) p_i + T) ||^2``. The sum expands into
-six means of the points, so one evaluation costs O(1) whatever N is; a population is
-evaluated at once (vectorized in numpy for `PairObjective`, in a numba kernel inside the
-generation loop). The steps (4.5.1): a random initial population around the
-prior; tournament selection of parents; blend crossover; Gaussian mutation whose scale
+six means of the points, so one evaluation costs O(1) whatever N is, and a whole
+population is evaluated in one compiled call. The steps (4.5.1): a random initial
+population around the prior; tournament selection of parents; blend crossover; Gaussian mutation whose scale
 shrinks each generation; the best ``elite`` individuals pass unchanged; it stops when the
 best objective improved by less than ``tolerance`` over ``stall_generations`` generations,
 or after ``max_generations``. Every draw comes from the caller's Generator.
@@ -76,32 +75,35 @@ class PairObjective:
         p, q = np.asarray(p, dtype=np.float64), np.asarray(q, dtype=np.float64)
         if p.shape != q.shape or p.ndim != 2 or p.shape[1] != 2 or len(p) == 0:
             raise ValueError(f"p and q must both have shape (N>=1, 2), got {p.shape}, {q.shape}")
-        self.pp = float(np.mean(np.sum(p * p, axis=1)))
-        self.qq = float(np.mean(np.sum(q * q, axis=1)))
-        self.p_mean, self.q_mean = p.mean(axis=0), q.mean(axis=0)
-        self.dot = float(np.mean(p[:, 0] * q[:, 0] + p[:, 1] * q[:, 1]))
-        self.cross = float(np.mean(p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0]))
-        self.stats = np.array([self.pp, self.qq, *self.p_mean, *self.q_mean, self.dot,
-                               self.cross])
+        # mean |p|^2, mean |q|^2, mean p, mean q, mean p.q, mean p x q
+        self.stats = np.array([
+            np.mean(np.sum(p * p, axis=1)), np.mean(np.sum(q * q, axis=1)),
+            *p.mean(axis=0), *q.mean(axis=0),
+            np.mean(p[:, 0] * q[:, 0] + p[:, 1] * q[:, 1]),
+            np.mean(p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0]),
+        ])
 
     def __call__(self, genes: NDArray[np.float64]) -> NDArray[np.float64]:
         """E for (P, 3) rows of ``dtheta, tx, ty``."""
-        c, s = np.cos(genes[:, 0]), np.sin(genes[:, 0])
-        tx, ty = genes[:, 1], genes[:, 2]
-        px, py = self.p_mean
-        qx, qy = self.q_mean
-        rpx, rpy = c * px - s * py, s * px + c * py  # R mean(p)
-        return (self.qq + self.pp + tx * tx + ty * ty
-                - 2.0 * (c * self.dot + s * self.cross)
-                - 2.0 * (qx * tx + qy * ty) + 2.0 * (rpx * tx + rpy * ty))
+        return _population_objective(self.stats, np.ascontiguousarray(genes, dtype=np.float64))
 
 
 @numba.njit(cache=True)
 def _objective(stats: NDArray[np.float64], theta: float, tx: float, ty: float) -> float:
+    """Eq. 4.2 from the means in ``stats``: |q|^2 + |p|^2 + |T|^2 - 2 q.Rp - 2 q.T + 2 Rp.T."""
     pp, qq, px, py, qx, qy, dot, cross = stats
     c, s = math.cos(theta), math.sin(theta)
     return (qq + pp + tx * tx + ty * ty - 2.0 * (c * dot + s * cross)
             - 2.0 * (qx * tx + qy * ty) + 2.0 * ((c * px - s * py) * tx + (s * px + c * py) * ty))
+
+
+@numba.njit(cache=True)
+def _population_objective(stats: NDArray[np.float64], genes: NDArray[np.float64]
+                          ) -> NDArray[np.float64]:
+    out = np.empty(genes.shape[0])
+    for i in range(genes.shape[0]):
+        out[i] = _objective(stats, genes[i, 0], genes[i, 1], genes[i, 2])
+    return out
 
 
 # Hand-written kernel: the numpy version of one generation is ~15 array operations on
@@ -112,10 +114,10 @@ def _evolve(stats: NDArray[np.float64], genes: NDArray[np.float64], fitness: NDA
             uniform: NDArray[np.float64], normal: NDArray[np.float64], elite: int,
             crossover_rate: float, mutation_rate: float, scale: NDArray[np.float64],
             shrink: float, best: NDArray[np.float64], done: int, tolerance: float,
-            stall: int) -> int:
-    """Run ``len(uniform)`` generations in place; ``best`` holds the best objective of each
-    generation so far (``done`` of them filled). Returns the generations filled, stopping
-    early (the result then < done + len(uniform)) when the stall rule is met."""
+            stall: int) -> tuple[int, bool]:
+    """Run up to ``len(uniform)`` generations in place; ``best`` holds the best objective of
+    each generation so far (``done`` of them filled). Returns the generations filled and
+    whether the stall rule stopped the run."""
     n = genes.shape[0]
     children = np.empty_like(genes)
     for g in range(uniform.shape[0]):
@@ -148,8 +150,8 @@ def _evolve(stats: NDArray[np.float64], genes: NDArray[np.float64], fitness: NDA
         best[done] = low
         done += 1
         if done > stall and best[done - 1 - stall] - best[done - 1] < tolerance:
-            return done
-    return done
+            return done, True
+    return done, False
 
 
 def minimize_ga(objective: PairObjective, prior: Pose2D, rng: np.random.Generator,
@@ -161,7 +163,6 @@ def minimize_ga(objective: PairObjective, prior: Pose2D, rng: np.random.Generato
     centre = np.array([prior.theta, prior.x, prior.y])
     genes = centre + rng.uniform(-1.0, 1.0, (n, 3)) * spread
     genes[0] = centre
-    stats = objective.stats
     fitness = objective(genes)
     scale = params.mutation_scale * spread
     best = np.empty(params.max_generations + 1)
@@ -171,11 +172,10 @@ def minimize_ga(objective: PairObjective, prior: Pose2D, rng: np.random.Generato
         block = min(params.stall_generations, params.max_generations + 1 - done)
         uniform = rng.random((block, n, 9))
         normal = rng.standard_normal((block, n, 3))
-        filled = _evolve(stats, genes, fitness, uniform, normal, params.elite,
-                         params.crossover_rate, params.mutation_rate, scale, params.shrink,
-                         best, done, params.tolerance, params.stall_generations)
-        stopped = filled < done + block
-        done = filled
+        done, stopped = _evolve(objective.stats, genes, fitness, uniform, normal, params.elite,
+                                params.crossover_rate, params.mutation_rate, scale,
+                                params.shrink, best, done, params.tolerance,
+                                params.stall_generations)
         if stopped:
             break
     i = int(np.argmin(fitness))

@@ -49,7 +49,7 @@ class ICPGraphParams:
     submap_scans: int = 20
     keyframe_distance_m: float = 0.1
     keyframe_angle_rad: float = 0.05
-    node_distance_m: float = 0.5
+    node_distance_m: float = 1.0
     node_angle_rad: float = 0.5
     chain_sigma_m: float = 0.02
     chain_sigma_rad: float = 0.005

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from abc import abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -25,7 +25,7 @@ from localizers.features.segment import LineSegment
 from localizers.mounting import as_mount, robot_motion, sensor_motion
 from localizers.transform import matched_point_pairs, unobservable_axis
 
-__all__ = ["LineMatchingParams", "LineMatchingLocalizer"]
+__all__ = ["LineMatchingParams", "LineMatchingLocalizer", "subset_params"]
 
 
 @dataclass(frozen=True)
@@ -33,9 +33,9 @@ class LineMatchingParams:
     """Settings shared by the line-feature localizers.
 
     D&A (thesis 3.6): ``length_tolerance`` [m] (eq. 3.9), ``length_ratio``,
-    ``angle_tolerance`` [rad],
-    ``max_rotation`` [rad] per update, ``max_offset`` [m], ``min_crossing`` [rad],
-    ``min_crossing_length`` [m] (see `localizers.association.AssociationParams`).
+    ``angle_tolerance`` [rad], ``max_rotation`` [rad] per update, ``max_offset`` [m],
+    ``min_crossing`` [rad], ``min_crossing_length`` [m] (see
+    `localizers.association.AssociationParams`).
     ``points_per_segment``: matched point pairs laid along each matched segment.
     ``max_jump`` [m]: an estimate farther than this from the odometry increment (or from
     no motion, without odometry) is rejected as a wrong association.
@@ -49,29 +49,22 @@ class LineMatchingParams:
     max_rotation: float = math.radians(30.0)
     max_offset: float = 0.5
     min_crossing: float = math.radians(20.0)
-    min_crossing_length: float = 0.5
+    min_crossing_length: float = 1.0
     points_per_segment: int = 10
     max_jump: float = 0.5
     laser_mount: Pose2D = Pose2D()
 
     def __post_init__(self) -> None:
         as_mount(self)
-        self.association  # validates the D&A fields  # noqa: B018
         require_positive(self, "max_jump")
         require_range(self, "points_per_segment", 2, 10_000)
+        # the D&A part of these settings, validated here (an attribute, not a field)
+        object.__setattr__(self, "association", subset_params(AssociationParams, self))
 
-    @property
-    def association(self) -> AssociationParams:
-        """The D&A part of these settings."""
-        return AssociationParams(
-            length_tolerance=self.length_tolerance,
-            length_ratio=self.length_ratio,
-            angle_tolerance=self.angle_tolerance,
-            max_rotation=self.max_rotation,
-            max_offset=self.max_offset,
-            min_crossing=self.min_crossing,
-            min_crossing_length=self.min_crossing_length,
-        )
+
+def subset_params(cls: type, params: object) -> Any:
+    """``cls`` built from the fields of ``params`` that ``cls`` has (same names)."""
+    return cls(**{f.name: getattr(params, f.name) for f in fields(cls)})
 
 
 class LineMatchingLocalizer(Localizer):

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
@@ -13,7 +13,7 @@ from corridor_env.geometry import Pose2D, Scan
 from localizers.features.ransac import RansacParams, ransac_lines
 from localizers.features.segment import LineSegment, scan_points
 from localizers.genetic import GAParams, PairObjective, minimize_ga
-from localizers.line_matching import LineMatchingLocalizer, LineMatchingParams
+from localizers.line_matching import LineMatchingLocalizer, LineMatchingParams, subset_params
 
 __all__ = ["RansacGALocalizer", "RansacGAParams"]
 
@@ -25,7 +25,8 @@ class RansacGAParams(LineMatchingParams):
     extent varies more between scans than a split & merge segment's), the RANSAC
     fields of `localizers.features.ransac.RansacParams` (``threshold`` [m] 0.05 and
     ``min_points`` 20 as in the thesis, ``min_density`` [points/m], ``max_tries``,
-    ``min_remaining``, ``outlier_radius`` [m], ``outlier_neighbours``, ``max_gap`` [m], ``refit``), the GA
+    ``min_remaining``, ``outlier_radius`` [m], ``outlier_neighbours``, ``max_gap`` [m],
+    ``refit``), the GA
     fields of `localizers.genetic.GAParams` (``population``, ``max_generations``, ``elite``,
     ``crossover_rate``, ``mutation_rate``, ``init_spread``, ``mutation_scale``, ``shrink``,
     ``tolerance``, ``stall_generations``) and ``seed``: the seed of the localizer's own
@@ -55,13 +56,9 @@ class RansacGAParams(LineMatchingParams):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        object.__setattr__(self, "ransac", _subset(RansacParams, self))
-        object.__setattr__(self, "ga", _subset(GAParams, self))
+        object.__setattr__(self, "ransac", subset_params(RansacParams, self))
+        object.__setattr__(self, "ga", subset_params(GAParams, self))
         require_range(self, "seed", 0, 2**63 - 1)
-
-
-def _subset(cls: type, params: object) -> Any:
-    return cls(**{f.name: getattr(params, f.name) for f in fields(cls)})
 
 
 class RansacGALocalizer(LineMatchingLocalizer):

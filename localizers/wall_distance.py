@@ -9,11 +9,12 @@ Steps, as in the thesis:
    where the beams are farther apart than it);
 2. wall categorization (5.2) into opposite, left and right walls. Heading along the
    corridor (|psi| < ``heading_tolerance``, psi the heading relative to the nearest map
-   axis), from the slopes between consecutive points (5.2.2): points whose slope is within
-   ``slope_range`` of the expected wall direction are kept; opposite walls are runs whose
-   consecutive slopes differ by less than ``slope_threshold`` (and whose consecutive x values
-   differ by less than ``wall_gap``, the side walls' rule applied to x); side walls are runs whose
-   consecutive y values differ by less than ``wall_gap``, left at y > 0 and right at y < 0.
+   axis), from the slopes between consecutive points (5.2.2), each taken over at least
+   ``slope_baseline`` of scan: points whose slope is within ``slope_range`` of the
+   expected wall direction are kept; opposite walls are runs whose consecutive slopes
+   differ by less than ``slope_threshold`` (and whose consecutive x values differ by less
+   than ``wall_gap``: the side walls' rule applied to x); side walls are runs whose
+   consecutive y values differ by less than ``wall_gap``, left at y > 0, right at y < 0.
    Turned (5.2.3), by the line-generation search: every line ``y = m x + k`` (side walls;
    ``x = m y + k`` for opposite walls, whose m in the thesis's form would be unbounded) with
    m around the expected slope and k over the scan's extent is tried and the points that
@@ -21,8 +22,10 @@ Steps, as in the thesis:
 3. the longest wall of each category is the most appropriate one (5.2.2.x.1);
 4. its line equation comes from a least squares fit of its points (5.3);
 5. the distance to each wall is eq. 5.2, ``|k| / sqrt(m^2 + 1)`` (the robot at the origin),
-   and the position changes by the change of the distances to the same walls between
-   consecutive scans (5.4); theta comes from the side walls' slopes.
+   and the position changes by the change of the distances to the same walls (5.4). The
+   change is taken from the scan where the wall was first seen rather than summed over
+   consecutive scans (the same sum, telescoped), so a scan whose distance is rejected as
+   an outlier leaves no error behind; theta comes from the side walls' slopes.
 
 Frames: REP-103, y to the left. The thesis's y points right, so its left walls at
 negative y are at positive y here, and its "heading left: positive side-wall slopes" is
@@ -65,20 +68,21 @@ class WallDistanceParams:
     """Method 3 settings.
 
     ``neighbour_radius`` [m], ``neighbour_beams``, ``min_neighbours``: irrelevant-point
-    elimination (5.1).
-    ``heading_tolerance`` [rad]: |psi| below it uses the parallel procedure (5.2.2).
-    ``slope_range`` [rad]: how far a consecutive-point slope may be from the expected wall
-    direction. ``slope_baseline`` [m]: a slope runs from a point to the first point at least
-    this far along the scan (the thesis takes the next point; with 1 cm range noise and 5 cm
-    beam spacing near the robot that slope is noise). ``slope_threshold`` [rad]: largest difference of consecutive slopes on one
-    opposite wall. ``wall_gap`` [m]: largest difference of the y (side walls) or x (opposite
-    walls) values of consecutive points of one wall. ``search_range`` [rad] and ``search_step`` [rad, m]: the
-    line-generation search's slope range around the expected direction, its angle step and
-    its k step (5.2.3). ``max_beam_gap``: beams that may lie between consecutive points of
-    one generated wall. ``min_wall_points``, ``min_wall_length`` [m]: what counts as a wall.
-    ``max_wall_jump`` [m]: a change of a wall distance farther than this from the odometry's
-    prediction means a different wall, and is not used. ``laser_mount``: the sensor's pose
-    in the robot frame.
+    elimination (5.1). ``heading_tolerance`` [rad]: |psi| below it uses the parallel
+    procedure (5.2.2). ``slope_range`` [rad]: how far a consecutive-point slope may be from
+    the expected wall direction. ``slope_baseline`` [m]: a slope runs from a point to the
+    first point at least this far along the scan (the thesis takes the next point; with
+    1 cm range noise and 5 cm beam spacing near the robot that slope is noise).
+    ``slope_threshold`` [rad]: largest difference of consecutive slopes on one opposite
+    wall. ``wall_gap`` [m]: largest difference of the y (side walls) or x (opposite walls)
+    values of consecutive points of one wall. ``search_range`` [rad] and ``search_step``
+    [rad, m]: the line-generation search's slope range around the expected direction, its
+    angle step and its k step (5.2.3). ``max_beam_gap``: beams that may lie between
+    consecutive points of one generated wall. ``min_wall_points``, ``min_wall_length`` [m]:
+    what counts as a wall. ``max_wall_jump`` [m]: a wall distance that puts the robot
+    farther than this from the odometry's prediction is not used; ``wall_change_scans``
+    such scans in a row mean a different wall, which is then measured from anew.
+    ``laser_mount``: the sensor's pose in the robot frame.
     """
 
     neighbour_radius: float = 0.3
@@ -95,17 +99,18 @@ class WallDistanceParams:
     min_wall_points: int = 3
     min_wall_length: float = 0.5
     max_wall_jump: float = 0.1
+    wall_change_scans: int = 3
     laser_mount: Pose2D = Pose2D()
 
     def __post_init__(self) -> None:
         as_mount(self)
-        require_positive(self, "neighbour_radius", "neighbour_beams", "heading_tolerance", "slope_range",
-                         "slope_baseline",
-                         "slope_threshold", "wall_gap", "search_range", "min_wall_length",
-                         "max_wall_jump")
+        require_positive(self, "neighbour_radius", "neighbour_beams", "heading_tolerance",
+                         "slope_range", "slope_baseline", "slope_threshold", "wall_gap",
+                         "search_range", "min_wall_length", "max_wall_jump")
         require_range(self, "min_neighbours", 0, 100_000)
         require_range(self, "min_wall_points", 2, 100_000)
         require_range(self, "max_beam_gap", 1, 100_000)
+        require_range(self, "wall_change_scans", 1, 100_000)
         require_range(self, "heading_tolerance", 0.0, math.pi / 4)
         step = tuple(self.search_step)
         if len(step) != 2 or not all(isinstance(v, int | float) and v > 0 for v in step):
@@ -186,7 +191,10 @@ class WallDistanceLocalizer(Localizer):
     def _reset(self, scan: Scan, pose: Pose2D) -> None:
         self._sensor = pose.compose(self.params.laser_mount)
         walls = self.find_walls(scan, self._sensor.theta)
-        self._distances = self._axis_distances(walls, self._sensor.theta)
+        here = (self._sensor.x, self._sensor.y)
+        # the map coordinate of each wall seen, with its count of inconsistent scans
+        self._anchors = {key: [here[key % 2] + (1.0 if key < 2 else -1.0) * d, 0]
+                         for key, d in self._axis_distances(walls, self._sensor.theta).items()}
 
     # -- the thesis's steps ------------------------------------------------------------
     def relevant_points(self, scan: Scan) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
@@ -336,13 +344,13 @@ class WallDistanceLocalizer(Localizer):
         features = tuple(walls.values())
         info = {"walls": {c: w.distance for c, w in walls.items()}}
         if not walls:
-            self._advance(predicted, {})
+            self._sensor = predicted
             return self.carry_forward(odom, "no wall found", features=features, info=info)
         # theta from the side walls' slopes (the opposite wall without side walls)
         sides = [w for c, w in walls.items() if c != "opposite"]
         angles = [w.angle for w in sides] or [float(_wrap_half(walls["opposite"].angle - _HALF_PI))]
         if max(angles) - min(angles) > p.slope_range:
-            self._advance(predicted, {})
+            self._sensor = predicted
             return self.carry_forward(
                 odom, f"side walls not parallel ({np.degrees(angles).round(1).tolist()} deg): "
                 "the walls are not aligned with the map axes", features=features, info=info)
@@ -351,28 +359,30 @@ class WallDistanceLocalizer(Localizer):
         axis = _HALF_PI * round(predicted.theta / _HALF_PI)
         theta = axis + psi_measured
         if abs(wrap_angle(theta - predicted.theta)) > math.pi / 4:
-            self._advance(predicted, {})
+            self._sensor = predicted
             return self.carry_forward(odom, "measured heading more than 45 deg from the "
                                       "prediction", features=features, info=info)
         distances = self._axis_distances(walls, theta)
-        step = np.array([predicted.x - self._sensor.x, predicted.y - self._sensor.y])
-        moved = [[], []]
+        here = [predicted.x, predicted.y]
+        measured: list[list[float]] = [[], []]
         for key, d in distances.items():
-            if key not in self._distances:
-                continue
-            sign = 1.0 if key < 2 else -1.0  # walls at +x/+y get closer as the robot advances
-            change = -sign * (d - self._distances[key])
-            if abs(change - step[key % 2]) <= p.max_wall_jump:
-                moved[key % 2].append(change)
-        delta = [float(np.mean(m)) if m else float(step[i]) for i, m in enumerate(moved)]
-        sensor = Pose2D(self._sensor.x + delta[0], self._sensor.y + delta[1], theta)
-        self._advance(sensor, distances)
+            axis_index, sign = key % 2, (1.0 if key < 2 else -1.0)  # wall at +axis or -axis
+            anchor = self._anchors.get(key)
+            if anchor is not None:
+                position = anchor[0] - sign * d  # the wall's coordinate minus the distance
+                if abs(position - here[axis_index]) <= p.max_wall_jump:
+                    measured[axis_index].append(position)
+                    anchor[1] = 0
+                    continue
+                anchor[1] += 1
+                if anchor[1] < p.wall_change_scans:
+                    continue  # an outlier, or a new wall: decided after wall_change_scans
+            self._anchors[key] = [here[axis_index] + sign * d, 0]  # a wall seen anew
+        position = [float(np.mean(m)) if m else here[i] for i, m in enumerate(measured)]
+        sensor = Pose2D(position[0], position[1], theta)
+        self._sensor = sensor
         robot_axes = ("x", "y") if round(theta / _HALF_PI) % 2 == 0 else ("y", "x")
-        unobservable = tuple(robot_axes[i] for i in (0, 1) if not moved[i])
+        unobservable = tuple(robot_axes[i] for i in (0, 1) if not measured[i])
         info["axis_distances"] = distances
         return Estimate(pose=sensor.compose(mount.inverse()), features=features,
                         unobservable=unobservable, info=info)
-
-    def _advance(self, sensor: Pose2D, distances: dict[int, float]) -> None:
-        self._sensor = sensor
-        self._distances = distances

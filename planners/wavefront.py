@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit
 from scipy.ndimage import distance_transform_edt
 
-from corridor_env.config import require_non_negative, require_positive
+from corridor_env.config import require_non_negative, require_positive, require_range
 from corridor_env.geometry import Pose2D, Scan
 from planners.base import Command, Planner, PlannerParams, require_window
 from planners.occupancy import OccupancyGrid, as_segments
@@ -149,10 +149,11 @@ class WavefrontParams(PlannerParams):
 
     ``resolution`` [m]: grid cell size; cells nearer than ``robot_radius`` [m] to an
     obstacle are impassable. ``max_range`` [m]: returns farther than this only clear
-    cells. ``clearance`` [m] and ``clearance_weight``: within
-    ``clearance`` of an obstacle a cell costs up to ``1 + clearance_weight`` times a free
-    one. ``lookahead`` [m]: distance along the path to the steering target. ``margin``
-    [m]: the grid covers the start, the goal and the map plus this much, unless
+    cells. ``clearance`` [m] and ``clearance_weight``: within ``clearance`` of an
+    obstacle a cell costs up to ``1 + clearance_weight`` times a free one, and the
+    commanded speed falls linearly from ``max_speed`` at ``clearance`` to
+    ``min_speed_ratio * max_speed`` at ``robot_radius``. ``lookahead`` [m]: distance
+    along the path to the steering target. ``margin`` [m]: the grid covers the start, the goal and the map plus this much, unless
     ``extent`` ``(xmin, ymin, xmax, ymax)`` [m] is given. ``walls``: known wall segments
     ``((x0, y0), (x1, y1))`` [m] (the scenario map), optional. ``use_scans``: update the
     grid from the scans. ``replan_every`` [plan calls]: how often the wavefront is
@@ -164,6 +165,7 @@ class WavefrontParams(PlannerParams):
     max_range: float = 8.0
     clearance: float = 0.7
     clearance_weight: float = 4.0
+    min_speed_ratio: float = 0.4
     lookahead: float = 0.6
     margin: float = 4.0
     extent: tuple[float, float, float, float] | None = None
@@ -177,6 +179,7 @@ class WavefrontParams(PlannerParams):
     def __post_init__(self) -> None:
         super().__post_init__()
         require_positive(self, "resolution", "max_range", "lookahead", "margin", "min_progress")
+        require_range(self, "min_speed_ratio", 0.0, 1.0)
         require_non_negative(self, "clearance", "clearance_weight")
         require_window(self, "replan_every", "progress_window", "max_reversals")
         segments = as_segments(self.walls, "WavefrontParams.walls")
@@ -207,6 +210,7 @@ class WavefrontPlanner(Planner):
         self._monitor = ProgressMonitor(p.progress_window, p.min_progress, p.max_reversals)
         self.grid: OccupancyGrid | None = None
         self._dist: np.ndarray | None = None
+        self._free_distance: np.ndarray | None = None
         self._since_plan = 0
 
     def _reset(self) -> None:
@@ -228,6 +232,7 @@ class WavefrontPlanner(Planner):
     def _replan(self, goal_cell: tuple[int, int], cell: tuple[int, int]) -> None:
         p, grid = self.params, self.grid
         free_distance = distance_transform_edt(~grid.occupied()) * grid.resolution
+        self._free_distance = free_distance
         blocked = free_distance <= p.robot_radius
         band = np.clip((p.clearance - free_distance) / max(p.clearance, 1e-9), 0.0, 1.0)
         cost = 1.0 + p.clearance_weight * band
@@ -283,11 +288,21 @@ class WavefrontPlanner(Planner):
         target = self._lookahead_point(path)
         dx, dy = target[0] - pose.x, target[1] - pose.y
         norm = math.hypot(dx, dy)
-        velocity = (p.max_speed * dx / norm, p.max_speed * dy / norm) if norm > 0 else (0.0, 0.0)
+        speed = p.max_speed * self._slow_down(cell)
+        velocity = (speed * dx / norm, speed * dy / norm) if norm > 0 else (0.0, 0.0)
         distance = math.hypot(self._goal[0] - pose.x, self._goal[1] - pose.y)
         reason = self._monitor.update(distance, (dx / norm, dy / norm) if norm > 0 else (0, 0))
         return Command(velocity=velocity, target=target, path=tuple(path), stuck=bool(reason),
                        reason=reason)
+
+    def _slow_down(self, cell: tuple[int, int]) -> float:
+        """Speed factor: 1 in the open, down to ``min_speed_ratio`` at the impassable
+        band, so the robot has time to react to what moves near it."""
+        p = self.params
+        if p.clearance <= p.robot_radius:
+            return 1.0
+        room = (self._free_distance[cell] - p.robot_radius) / (p.clearance - p.robot_radius)
+        return min(1.0, max(p.min_speed_ratio, room))
 
     def _insert(self, scan: Scan, pose: Pose2D) -> None:
         self.grid.insert_scan(scan, self.sensor_pose(pose), *self._project.trig(scan),

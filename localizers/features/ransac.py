@@ -60,7 +60,8 @@ class RansacParams:
     def __post_init__(self) -> None:
         require_positive(self, "threshold", "min_density", "outlier_radius")
         if not self.max_gap > 0.0:
-            raise ValueError(f"RansacParams.max_gap must be > 0 (inf: no cut), got {self.max_gap!r}")
+            raise ValueError(
+                f"RansacParams.max_gap must be > 0 (inf: no cut), got {self.max_gap!r}")
         for name in ("min_points", "max_tries", "min_remaining", "outlier_neighbours"):
             value = getattr(self, name)
             if not isinstance(value, int | np.integer) or isinstance(value, bool) or value < 0:

@@ -125,8 +125,8 @@ def split_and_merge(
     ``break_distance`` [m]: cut at gaps between consecutive points larger than this.
     ``refit``: replace each segment's vertex end points by the total least squares line
     through its points between the two vertices (a vertex at a corner may belong to the
-    next wall; with fewer than 3 such points all are used; the thesis keeps the vertices). ``min_points``: drop segments
-    that represent fewer points.
+    next wall; with fewer than 3 such points all are used; the thesis keeps the
+    vertices). ``min_points``: drop segments that represent fewer points.
     """
     p = np.asarray(points, dtype=np.float64)
     idx = np.arange(len(p)) if beams is None else np.asarray(beams)

@@ -84,6 +84,7 @@ def test_report_tables_summary_and_plots(suite_run):
     text = write_report(runs, out, suite.localizers)
     assert "scenario straight" in text and "all scenarios" in text
     assert "paired comparisons" in text and "Wilcoxon" in text
+    assert "closed-loop outcomes: time limit 4" in text  # 40 steps: none reaches the goal
     summary = json.loads((out / "summary.json").read_text())
     assert {r["localizer"] for r in summary["overall"]} == set(LOCALIZERS)
     assert {r["mode"] for r in summary["overall"]} == {"replay", "closed_loop"}

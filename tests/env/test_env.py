@@ -20,11 +20,12 @@ def test_our_ids_are_registered():
 
 
 @pytest.mark.parametrize("env_id", OUR_IDS)
-def test_check_env_passes_without_warnings(env_id):
-    env = gymnasium.make(env_id)
+@pytest.mark.parametrize("scenario", ["straight", "cluttered"])
+def test_check_env_passes_without_warnings(env_id, scenario):
+    env = gymnasium.make(env_id, scenario=scenario, render_mode="rgb_array")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        check_env(env.unwrapped, skip_render_check=True)
+        check_env(env.unwrapped)  # includes the render check of both render modes
     env.close()
 
 

@@ -100,3 +100,27 @@ def test_bad_segments_raise():
         SegmentGrid(np.array([[0, 0, np.nan, 1.0]]))
     with pytest.raises(ValueError, match="cell"):
         SegmentGrid(np.array([[0, 0, 1.0, 1.0]]), cell=-1.0)
+
+
+def test_threaded_batch_equals_one_scan_at_a_time():
+    from corridor_env.lms200_model import SimulatedLMS200
+    from corridor_env.raycast import _THREADED_RAYS
+
+    world = World(scenarios.load("university").sample(np.random.default_rng(3)))
+    laser = SimulatedLMS200()
+    rng = np.random.default_rng(4)
+    points = random_free_points(world.layout.free_space, rng, _THREADED_RAYS // 181 + 2)
+    poses = np.array([[x, y, rng.uniform(-math.pi, math.pi)] for x, y in points])
+    n, b = len(poses), laser.geometry.n_beams
+    assert n * b >= _THREADED_RAYS  # takes the multi-threaded build
+    ranges, index = np.empty(n * b), np.empty(n * b, dtype=np.int64)
+    world.cast_beams(poses[:, 0].copy(), poses[:, 1].copy(), np.cos(poses[:, 2]),
+                     np.sin(poses[:, 2]), laser.beam_cos, laser.beam_sin, False, 90.0, ranges,
+                     index)
+    for k, (x, y, th) in enumerate(poses):
+        one, one_index = np.empty(b), np.empty(b, dtype=np.int64)
+        world.cast_beams(np.array([x]), np.array([y]), np.array([math.cos(th)]),
+                         np.array([math.sin(th)]), laser.beam_cos, laser.beam_sin, False, 90.0,
+                         one, one_index)
+        np.testing.assert_array_equal(ranges[k * b:(k + 1) * b], one)
+        np.testing.assert_array_equal(index[k * b:(k + 1) * b], one_index)

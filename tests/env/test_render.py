@@ -8,7 +8,6 @@ import pytest
 from corridor_env.env import CorridorEnv
 
 
-
 def test_rgb_array_frame_shows_walls_robot_and_scan():
     env = CorridorEnv(scenario="l_turn", render_mode="rgb_array")
     env.reset(seed=0)

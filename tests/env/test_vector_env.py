@@ -119,3 +119,15 @@ def test_constructor_validates():
     with pytest.raises(ValueError, match="max_episode_steps"):
         CorridorVectorEnv(2, max_episode_steps=0)
     assert math.isclose(CorridorVectorEnv(2).dt, 0.1)
+
+
+def test_every_sensor_effect_works_batched():
+    cfg = {"motion_distortion": True, "weak_echo_probability": 0.05, "dazzle_probability": 0.05,
+           "grazing_weak_echo_probability": 0.5, "mixed_pixel_probability": 0.5}
+    venv = CorridorVectorEnv(4, scenario="university", laser_config=cfg)
+    obs, _ = venv.reset(seed=1)
+    for _ in range(5):
+        obs, *_ = venv.step(np.full((4, 2), 0.4))
+    assert venv.observation_space.contains(obs)
+    # dazzle/weak echoes read range_max in the observation
+    assert (obs["scan"] == np.float32(venv.scan_geometry.range_max)).sum() > 10

@@ -25,6 +25,8 @@ def drive(scenario, waypoints, max_steps, seed=0):
         p = info["pose"]
         while len(targets) > 1 and math.hypot(targets[0][0] - p.x, targets[0][1] - p.y) < 0.8:
             targets.pop(0)
+        if math.hypot(targets[-1][0] - p.x, targets[-1][1] - p.y) < 0.5:
+            break  # arrived
         heading = math.atan2(targets[0][1] - p.y, targets[0][0] - p.x)
         err = math.remainder(heading - p.theta, 2 * math.pi)
         v = 0.5 if abs(err) < 0.5 else 0.1

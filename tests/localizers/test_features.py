@@ -22,7 +22,8 @@ from localizers.features import (
 
 def polyline(corners, per_edge=20):
     """Ordered points along a polyline through ``corners``, corners included once."""
-    pts = [np.linspace(a, b, per_edge, endpoint=False) for a, b in zip(corners[:-1], corners[1:], strict=True)]
+    pts = [np.linspace(a, b, per_edge, endpoint=False)
+           for a, b in zip(corners[:-1], corners[1:], strict=True)]
     return np.vstack(pts + [np.asarray(corners[-1:], dtype=float)])
 
 
@@ -118,8 +119,10 @@ def test_ransac_is_invariant_to_the_robots_motion(pose, seed):
                                   rng=np.random.default_rng(5)))
     params = RansacParams(refit=False)
     segs = ransac_lines(pts, np.random.default_rng(seed), params, beams=beams)
-    moved = ransac_lines(pose.transform_points(pts), np.random.default_rng(seed), params, beams=beams)
-    assert [(s.first, s.last, s.n_points) for s in moved] == [(s.first, s.last, s.n_points) for s in segs]
+    moved = ransac_lines(pose.transform_points(pts), np.random.default_rng(seed), params,
+                         beams=beams)
+    members = [(s.first, s.last, s.n_points) for s in segs]
+    assert [(s.first, s.last, s.n_points) for s in moved] == members
     np.testing.assert_allclose(segments_array(moved),
                                segments_array([s.transformed(pose) for s in segs]), atol=1e-7)
 

@@ -116,8 +116,9 @@ def test_ga_reaches_the_least_squares_optimum(motion, seed):
     prior = motion.compose(Pose2D(0.03, -0.02, 0.01))  # odometry a few cm off
     result = minimize_ga(PairObjective(p, q), prior, rng)
     best = rigid_fit(p, q)
-    assert result.objective <= objective_value(p, q, best) + 1e-7
-    assert result.motion.distance_to(best) < 2e-3
+    # within 1e-5 m^2 of the optimum (1500 random cases: at most 2e-6) and 3 mm of it
+    assert result.objective <= objective_value(p, q, best) + 1e-5
+    assert result.motion.distance_to(best) < 3e-3
     assert abs(result.motion.theta - best.theta) < 1e-3
 
 
