@@ -88,7 +88,7 @@ COMPARISON_COLUMNS = [
     Column("median a-b", "median_diff", _number(1.0, 4)),
     Column("a better", "a_better"),
     Column("b better", "b_better"),
-    Column("Wilcoxon p", "p_value", _number(1.0, 3)),
+    Column("Wilcoxon p", "p_value", "{:.3g}".format),
 ]
 
 
@@ -160,9 +160,13 @@ def _plots(runs: Sequence[Mapping[str, Any]], out: Path) -> list[Path]:
         estimates = {r["config"]["localizer"]: np.asarray(r["result"]["estimate"]) for r in chosen}
         stem = f"{Path(scenario).stem}-{mode}-seed{seed}"
         title = f"{scenario}, {mode.replace('_', ' ')}, seed {seed}"
-        shown_truth = truth if truth is not None else next(iter(truths.values()))
+        if truth is not None:
+            shown, path_title = estimates, title
+        else:  # closed loop: where each localizer actually drove the robot
+            shown = {f"{n} (true path)": t for n, t in truths.items()}
+            path_title = f"{title}: true paths driven by each localizer"
         made.append(plots.plot_trajectories(out / "plots" / f"{stem}-trajectories.png", walls,
-                                            shown_truth, estimates, title=title))
+                                            truth, shown, title=path_title))
         dist = {n: distance_travelled(t) for n, t in truths.items()}
         err = {n: np.hypot(*(estimates[n][:, :2] - truths[n][:, :2]).T) for n in estimates}
         made.append(plots.plot_error_vs_distance(out / "plots" / f"{stem}-error.png", dist, err,

@@ -62,7 +62,9 @@ def add_common_arguments(parser: argparse.ArgumentParser, name: str) -> None:
                        help="short run: a minute or less on 2 cores")
     group.add_argument("--out", type=Path, default=Path("results") / name, metavar="DIR",
                        help="results folder: records/, summary JSON, PNG plots "
-                            "(default: %(default)s); a rerun resumes what is missing")
+                            "(default: %(default)s); a rerun resumes what is missing (records "
+                            "are reused by configuration and package version: after changing "
+                            "code, use a fresh DIR)")
     group.add_argument("--jobs", type=int, default=default_jobs(), metavar="N",
                        help="parallel workers (default: the CPUs available, %(default)s)")
     group.add_argument("--backend", choices=BACKENDS, default="local",

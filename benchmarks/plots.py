@@ -31,21 +31,24 @@ def _save(fig: Figure, path: str | Path) -> Path:
 def plot_trajectories(
     path: str | Path,
     walls: ArrayLike,
-    truth: ArrayLike,
+    truth: ArrayLike | None,
     estimates: Mapping[str, ArrayLike],
     title: str = "",
 ) -> Path:
-    """The walls ``(M, 4)`` [ax, ay, bx, by], the true path and each estimate ``(N, 3)``."""
+    """The walls ``(M, 4)`` [ax, ay, bx, by], the true path (None: none shared, e.g. in the
+    closed loop, where each path in ``estimates`` may be a true one) and each path ``(N, 3)``."""
     segs = np.asarray(walls, dtype=np.float64).reshape(-1, 2, 2)
-    true = np.asarray(truth, dtype=np.float64)
+    paths = {name: np.asarray(p, dtype=np.float64) for name, p in estimates.items()}
     fig = Figure(figsize=(9, 5), layout="constrained")
     ax = fig.add_subplot()
     ax.add_collection(LineCollection(segs, colors="0.25", linewidths=1.5, label="walls"))
-    ax.plot(true[:, 0], true[:, 1], color="black", linewidth=2.2, label="true")
-    for name, est in estimates.items():
-        e = np.asarray(est, dtype=np.float64)
-        ax.plot(e[:, 0], e[:, 1], linewidth=1.2, label=name)
-    ax.plot(true[0, 0], true[0, 1], "o", color="black", label="start")
+    if truth is not None:
+        true = np.asarray(truth, dtype=np.float64)
+        ax.plot(true[:, 0], true[:, 1], color="black", linewidth=2.2, label="true")
+    start = true[0] if truth is not None else next(iter(paths.values()))[0]
+    for name, p in paths.items():
+        ax.plot(p[:, 0], p[:, 1], linewidth=1.2, label=name)
+    ax.plot(start[0], start[1], "o", color="black", label="start")
     ax.set_aspect("equal", adjustable="datalim")
     ax.autoscale_view()
     ax.set_xlabel("x [m]")

@@ -36,7 +36,6 @@ from benchmarks.report import Column, format_table
 from benchmarks.sweep import run_check, run_sweep
 from corridor_env.geometry import Pose2D, relative_arrays
 from hardware.logs import CarmenLog, LaserMessages, Relations, read_carmen, read_relations, scan_of
-from localizers.icp_graph import ICPGraphLocalizer
 
 __all__ = ["add_arguments", "run", "replay_task", "replay_localizer", "parse_spec",
            "DEFAULT_DATA", "PAPER_ROWS", "ICP_VARIANTS"]
@@ -51,11 +50,9 @@ ICP_VARIANTS = (
 """The stronger ICP configurations replayed beside the registered localizers by default:
 scan-to-submap (the last 20 keyframes) and scan-to-map (a persistent point map)."""
 
-if "icp_graph" not in localizers.available():  # until the registry lists it as a built-in
-    localizers.register("icp_graph", ICPGraphLocalizer)
-
-QUICK_SCANS = 1500
-"""Scans replayed with ``--quick`` (the first ~5 minutes of the Intel log)."""
+QUICK_SCANS = 2500
+"""Scans replayed with ``--quick``: the first ~8 minutes of the Intel log, 401 relations,
+84 of them over 10 s apart (the first loop closures), so drift already shows."""
 
 PAPER_ROWS = (
     ("paper: scan matching", 0.220, 0.296),

@@ -36,7 +36,8 @@ class LineMatchingParams:
     ``angle_tolerance`` [rad], ``max_rotation`` [rad] per update, ``max_offset`` [m],
     ``min_crossing`` [rad], ``min_crossing_length`` [m] (see
     `localizers.association.AssociationParams`).
-    ``points_per_segment``: matched point pairs laid along each matched segment.
+    ``point_spacing`` [m]: the spacing of the matched point pairs laid along each matched
+    segment (at least two per segment).
     ``max_jump`` [m]: an estimate farther than this from the odometry increment (or from
     no motion, without odometry) is rejected as a wrong association.
     ``laser_mount``: the sensor's pose in the robot frame (Pose2D or (x [m], y [m],
@@ -50,14 +51,13 @@ class LineMatchingParams:
     max_offset: float = 0.5
     min_crossing: float = math.radians(20.0)
     min_crossing_length: float = 1.0
-    points_per_segment: int = 10
+    point_spacing: float = 0.1
     max_jump: float = 0.5
     laser_mount: Pose2D = Pose2D()
 
     def __post_init__(self) -> None:
         as_mount(self)
-        require_positive(self, "max_jump")
-        require_range(self, "points_per_segment", 2, 10_000)
+        require_positive(self, "max_jump", "point_spacing")
         # the D&A part of these settings, validated here (an attribute, not a field)
         object.__setattr__(self, "association", subset_params(AssociationParams, self))
 
@@ -94,7 +94,7 @@ class LineMatchingLocalizer(Localizer):
         elif (assoc := distance_angle(previous, segments, params.association, prior)) is None:
             reason = "no distance & angle association"
         else:
-            q, p = matched_point_pairs(previous, segments, assoc, prior, params.points_per_segment)
+            q, p = matched_point_pairs(previous, segments, assoc, prior, params.point_spacing)
             delta, solve_info = self._solve(q, p, prior)
             info.update(solve_info, pairs=assoc.pairs, delta=delta)  # delta: sensor motion
             if math.hypot(delta.x - prior.x, delta.y - prior.y) > params.max_jump:

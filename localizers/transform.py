@@ -48,12 +48,13 @@ def matched_point_pairs(
     current: Sequence[LineSegment],
     association: Association,
     prior: Pose2D = Pose2D(),
-    per_segment: int = 10,
+    spacing: float = 0.1,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Corresponding points ``(q, p)``, each (2 * per_segment, 2) [m]: ``q`` in the
-    previous frame, ``p`` in the current one, spread over each current matched segment."""
-    if per_segment < 2:
-        raise ValueError(f"per_segment must be >= 2, got {per_segment!r}")
+    """Corresponding points ``(q, p)`` [m]: ``q`` in the previous frame, ``p`` in the
+    current one, every ``spacing`` [m] (at least two) along each current matched segment,
+    so a longer, better determined wall weighs more."""
+    if not spacing > 0.0:
+        raise ValueError(f"spacing must be > 0 m, got {spacing!r}")
     lines_a = [_line(previous[i]) for i, _ in association.pairs]
     lines_b = [_line(current[j]) for _, j in association.pairs]
     if association.crossing:
@@ -70,7 +71,7 @@ def matched_point_pairs(
         seg = current[j]
         s0 = float((np.array([seg.x0, seg.y0]) - xb) @ ub)
         s1 = float((np.array([seg.x1, seg.y1]) - xb) @ ub)
-        s = np.linspace(s0, s1, per_segment)[:, None]
+        s = np.linspace(s0, s1, max(2, math.ceil(abs(s1 - s0) / spacing) + 1))[:, None]
         qs.append(xa + s * ua)
         ps.append(xb + s * ub)
     return np.concatenate(qs), np.concatenate(ps)

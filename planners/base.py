@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from corridor_env.config import build, require_non_negative, require_positive
 from corridor_env.geometry import Pose2D, Scan
 
-__all__ = ["Command", "Planner", "PlannerParams", "parse_point"]
+__all__ = ["Command", "Planner", "PlannerParams", "parse_point", "require_count"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -108,12 +108,15 @@ class PlannerParams:
                 )
 
 
-def require_window(owner: object, *names: str) -> None:
-    """Each named field must be an integer >= 2 (a window of plan calls)."""
+def require_count(owner: object, *names: str, minimum: int = 2) -> None:
+    """Each named field must be an integer >= ``minimum`` (a count of plan calls)."""
     for n in names:
         value = getattr(owner, n)
-        if isinstance(value, bool) or int(value) != value or value < 2:
-            raise ValueError(f"{type(owner).__name__}.{n} must be an integer >= 2, got {value!r}")
+        if isinstance(value, bool) or not isinstance(value, int | float) or int(value) != value \
+                or value < minimum:
+            raise ValueError(
+                f"{type(owner).__name__}.{n} must be an integer >= {minimum}, got {value!r}"
+            )
 
 
 def parse_point(value: Any, name: str) -> NDArray[np.float64]:

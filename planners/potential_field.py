@@ -19,7 +19,7 @@ from numba import njit
 
 from corridor_env.config import require_in, require_non_negative, require_positive
 from corridor_env.geometry import Pose2D, Scan
-from planners.base import Command, Planner, PlannerParams, require_window
+from planners.base import Command, Planner, PlannerParams, require_count
 from planners.potentials import (
     combined_gradient,
     conical_gradient,
@@ -64,8 +64,9 @@ class PotentialFieldParams(PlannerParams):
     (``robot_radius``) exert nothing. ``repulsion``: ``"nearest"`` (only the closest
     return: D(q), the shortest distance to an obstacle, of eq. 6.12) or ``"sum"`` over
     every return (each a point obstacle, thesis 6.1; the force then grows with the beam
-    density). ``min_force`` [m/s]: a net force
-    below this away from the goal is a vanishing force (local minimum).
+    density). ``min_force`` [m/s]: a net force below this away from the goal for
+    ``vanish_steps`` plan calls in a row is a vanishing force (a local minimum; a shorter
+    lull is a moving obstacle passing).
     ``progress_window`` [plan calls], ``min_progress`` [m], ``max_reversals``: the
     no-progress and oscillation tests of `ProgressMonitor`.
     """
@@ -77,6 +78,7 @@ class PotentialFieldParams(PlannerParams):
     q_star: float = 1.5
     repulsion: str = "nearest"
     min_force: float = 0.01
+    vanish_steps: int = 5
     progress_window: int = 60
     min_progress: float = 0.1
     max_reversals: int = 8
@@ -87,7 +89,8 @@ class PotentialFieldParams(PlannerParams):
         require_in(self, "repulsion", REPULSIONS)
         require_positive(self, "zeta", "d_star", "q_star", "min_progress")
         require_non_negative(self, "eta", "min_force")
-        require_window(self, "progress_window", "max_reversals")
+        require_count(self, "progress_window", "max_reversals")
+        require_count(self, "vanish_steps", minimum=1)
 
 
 class PotentialFieldPlanner(Planner):
@@ -103,9 +106,11 @@ class PotentialFieldPlanner(Planner):
         self._attraction = ATTRACTIONS.index(p.attraction)
         self._nearest = p.repulsion == "nearest"
         self._monitor = ProgressMonitor(p.progress_window, p.min_progress, p.max_reversals)
+        self._weak_steps = 0
 
     def _reset(self) -> None:
         self._monitor.reset()
+        self._weak_steps = 0
 
     def force(self, pose: Pose2D, scan: Scan) -> np.ndarray:
         """The net force ``-grad U`` [m/s] at ``pose`` from the goal and the scan's returns."""
@@ -126,6 +131,8 @@ class PotentialFieldPlanner(Planner):
         direction = (fx / magnitude, fy / magnitude) if magnitude > 0.0 else (0.0, 0.0)
         distance = math.hypot(self._goal[0] - pose.x, self._goal[1] - pose.y)
         reason = self._monitor.update(distance, direction)
-        if magnitude < p.min_force:
-            reason = f"vanishing force: |F| = {magnitude:.3g} m/s at {distance:.2f} m from the goal"
+        self._weak_steps = self._weak_steps + 1 if magnitude < p.min_force else 0
+        if self._weak_steps >= p.vanish_steps:
+            reason = (f"vanishing force: |F| = {magnitude:.3g} m/s for {self._weak_steps} steps "
+                      f"at {distance:.2f} m from the goal")
         return Command(velocity=velocity, stuck=bool(reason), reason=reason)

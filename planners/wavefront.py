@@ -23,7 +23,7 @@ from scipy.ndimage import distance_transform_edt
 
 from corridor_env.config import require_non_negative, require_positive, require_range
 from corridor_env.geometry import Pose2D, Scan
-from planners.base import Command, Planner, PlannerParams, require_window
+from planners.base import Command, Planner, PlannerParams, require_count
 from planners.occupancy import OccupancyGrid, as_segments
 from planners.progress import ProgressMonitor
 from planners.scan_points import ScanProjector
@@ -181,7 +181,7 @@ class WavefrontParams(PlannerParams):
         require_positive(self, "resolution", "max_range", "lookahead", "margin", "min_progress")
         require_range(self, "min_speed_ratio", 0.0, 1.0)
         require_non_negative(self, "clearance", "clearance_weight")
-        require_window(self, "replan_every", "progress_window", "max_reversals")
+        require_count(self, "replan_every", "progress_window", "max_reversals")
         segments = as_segments(self.walls, "WavefrontParams.walls")
         object.__setattr__(self, "walls", tuple(tuple(map(tuple, s)) for s in segments.tolist()))
         if self.extent is not None:

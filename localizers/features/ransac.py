@@ -174,7 +174,13 @@ def ransac_lines(
         order = np.argsort(bc, kind="stable")
         pc, bc = pc[order], bc[order]
         if params.refit:
-            segments.append(fitted_segment(pc, int(bc[0]), int(bc[-1])))
+            # the line through the points nearest it: a corner's points of the next wall
+            # lie within the threshold near the ends and would tilt a short line
+            centre, v = fit_line(pc)
+            rel_fit = pc - centre
+            core = np.abs(v[0] * rel_fit[:, 1] - v[1] * rel_fit[:, 0]) < 0.5 * params.threshold
+            fit = pc[core] if core.sum() >= 2 else None
+            segments.append(fitted_segment(pc, int(bc[0]), int(bc[-1]), fit))
         else:
             if (pc[-1] - pc[0]) @ u < 0.0:  # directed in beam order
                 u = -u

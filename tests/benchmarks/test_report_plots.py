@@ -69,6 +69,7 @@ def test_plots_write_pngs(tmp_path):
     walls = [[0, -1, 10, -1], [0, 1, 10, 1]]
     paths = [
         plots.plot_trajectories(tmp_path / "t.png", walls, true, {"a": est}),
+        plots.plot_trajectories(tmp_path / "loop.png", walls, None, {"a": est, "b": true}),
         plots.plot_error_vs_distance(tmp_path / "sub" / "e.png", {"a": x}, {"a": np.full(50, 0.1)}),
         plots.plot_update_times(tmp_path / "u.png", {"a": np.full(20, 1e-4), "b": np.full(20, 1e-3)}),
     ]

@@ -4,6 +4,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from localizer_scenes import cast, corridor, l_turn, office_corridor, person
 
 import localizers
@@ -199,3 +201,18 @@ def test_laser_mount_turns_sensor_motion_into_robot_motion(name):
     assert est.ok, est.reason
     assert est.pose.distance_to(truth) < 0.01
     assert abs(est.pose.theta - truth.theta) < 0.005
+
+
+ranges = st.lists(st.one_of(st.floats(0.0, 30.0), st.just(math.inf), st.just(-math.inf),
+                            st.just(math.nan)), min_size=181, max_size=181)
+
+
+@pytest.mark.parametrize("name", THESIS)
+@given(first=ranges, second=ranges, odom=st.one_of(st.none(), st.builds(
+    Pose2D, st.floats(-1, 1), st.floats(-1, 1), st.floats(-math.pi, math.pi))))
+def test_arbitrary_readings_never_raise(name, first, second, odom):
+    loc = localizers.make(name)
+    loc.reset(scan_like(first), Pose2D(1.0, 2.0, 0.3))
+    est = loc.update(scan_like(second), odom)
+    assert isinstance(est.pose, Pose2D)
+    assert est.ok or est.reason

@@ -48,10 +48,12 @@ def clearance(segments: np.ndarray, x: float, y: float) -> float:
 
 
 def drive(planner, segments, start=Pose2D(), steps=600, dt=0.1):
-    """Move a point robot along each command's velocity; returns (commands, poses)."""
+    """Move a point robot along each command's velocity; returns (commands, poses).
+    ``segments`` may be a function of the time [s] (moving obstacles)."""
     pose, commands, poses = start, [], [start]
-    for _ in range(steps):
-        cmd = planner.plan(pose, cast(segments, pose))
+    for k in range(steps):
+        world = segments(k * dt) if callable(segments) else segments
+        cmd = planner.plan(pose, cast(world, pose))
         commands.append(cmd)
         if cmd.reached or cmd.stuck:
             break

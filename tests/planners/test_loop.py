@@ -151,6 +151,11 @@ def test_command_line_runs_an_episode_and_saves_it(tmp_path, capsys):
     assert main(["--planner-param", "nonsense"]) == 2
 
 
+def test_human_rendering_runs_headless():
+    result = run_episode(localizer="odometry", seed=0, max_steps=3, render_mode="human", **SHORT)
+    assert result.steps == 3
+
+
 def test_animation_has_one_frame_per_every_steps(tmp_path):
     from PIL import Image
 

@@ -126,6 +126,24 @@ def test_force_is_recomputed_from_each_scan(world):
     assert blocked.velocity[0] < clear.velocity[0]
 
 
+def test_potential_field_steps_around_a_crossing_obstacle(world):
+    """A box walking across the robot's way: the field, rebuilt from every scan, keeps
+    the robot off it, and the robot still gets to the goal."""
+
+    def box_at(t):
+        y = 5.0 - 0.8 * t  # crosses y = 0 at t = 6.25 s, when the robot gets there
+        c = np.array([[4.0, y - 0.3], [4.6, y - 0.3], [4.6, y + 0.3], [4.0, y + 0.3]])
+        return np.stack([c, np.roll(c, -1, axis=0)], axis=1)
+
+    planner = planners.make("potential_field", max_speed=0.5)
+    planner.reset((9.0, 0.0))
+    commands, poses = world.drive(planner, box_at, steps=400)
+    assert commands[-1].reached
+    gaps = [world.clearance(box_at(0.1 * k), p.x, p.y) for k, p in enumerate(poses)]
+    assert min(gaps) > planner.params.robot_radius * 0.5
+    assert min(gaps) < 1.0  # it did meet the box
+
+
 def test_laser_mount_moves_the_obstacle_points():
     scan = Scan(ranges=np.where(np.arange(181) == 90, 0.5, np.inf), angle_min=-math.pi / 2,
                 angle_increment=math.pi / 180, range_max=8.0)

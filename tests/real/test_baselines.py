@@ -143,3 +143,30 @@ def test_icp_on_intel_excerpt_agrees_with_ground_truth(params, excerpt_log, exce
     assert ok.all()
     assert score.trans.mean < 0.025 and score.trans.max < 0.05
     assert score.rot_deg.mean < 0.4 < odometry.rot_deg.mean  # odometry: 1.29 deg
+
+
+def test_icp_move_frame_maps_pose_and_reference(ray_cast, room):
+    loc = localizers.make("icp", submap_scans=3, keyframe_distance_m=0.05)
+    start = Pose2D(0.5, 0.0, 0.1)
+    loc.reset(ray_cast(room, start), start)
+    shift = Pose2D(10.0, -4.0, 1.0)  # new world <- old world
+    loc.move_frame(shift)
+    assert loc.pose.is_close(shift.compose(start))
+    truth = start.compose(Pose2D(0.2, 0.05, 0.03))
+    est = loc.update(ray_cast(room, truth), Pose2D(0.2, 0.05, 0.03))
+    assert est.ok and est.pose.distance_to(shift.compose(truth)) < 5e-3
+
+
+def test_icp_restarts_its_reference_after_repeated_failures(ray_cast, room):
+    loc = localizers.make("icp", max_failures=2)
+    loc.reset(ray_cast(room, Pose2D()), Pose2D())
+    elsewhere = room * 2.0  # a room twice as large: nothing lines up with the reference
+    odom = Pose2D(0.05, 0.0, 0.0)
+    pose = Pose2D()
+    reasons = []
+    for _ in range(4):
+        pose = pose.compose(odom)
+        est = loc.update(ray_cast(elsewhere, pose), odom)
+        reasons.append(est.reason)
+    assert "matched only" in reasons[0] and "matched only" in reasons[1]
+    assert est.ok  # the reference restarted at the second failure: tracking resumed
