@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from corridor_env.config import require_positive, require_range
+from corridor_env.config import require_positive
 from corridor_env.geometry import Pose2D, Scan
 from localizers.association import AssociationParams, distance_angle
 from localizers.base import Estimate, Localizer

@@ -1,6 +1,6 @@
 """The line segment feature shared by the split & merge and RANSAC localizers.
 
-A `LineSegment` is directed: it runs from ``start`` to ``end`` in the order the scanner
+A `LineSegment` is directed: it runs from ``(x0, y0)`` to ``(x1, y1)`` in the order the scanner
 sweeps its beams (counter-clockwise, REP-103 frame, x forward, y left). The
 direction is a property of the wall and the side it is seen from, not of the robot's
 pose, so the same wall gives segments of the same direction in consecutive scans and the
@@ -35,16 +35,6 @@ class LineSegment:
     n_points: int = 0
     first: int = -1
     last: int = -1
-
-    @property
-    def start(self) -> NDArray[np.float64]:
-        """``[x0, y0]`` [m]."""
-        return np.array([self.x0, self.y0])
-
-    @property
-    def end(self) -> NDArray[np.float64]:
-        """``[x1, y1]`` [m]."""
-        return np.array([self.x1, self.y1])
 
     @property
     def length(self) -> float:
