@@ -32,6 +32,14 @@ THESIS_COUNTS = {"split_merge_0.20": 16, "split_merge_0.10": 26, "ransac_0.05_20
 SCENARIO = "open_doors"
 
 
+def _thesis_ransac() -> Any:
+    """RANSAC as the thesis ran it: 0.05 m, 20 points, the line through the two random
+    points, no cut at gaps."""
+    from localizers.features import RansacParams
+
+    return RansacParams(threshold=0.05, min_points=20, refit=False, max_gap=math.inf)
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The command's options."""
     parser.add_argument("--out", default="results/thesis", help="folder for the figures")
@@ -62,7 +70,6 @@ def corridor_scans(seed: int, steps: int = 4) -> tuple[Scan, Scan, Pose2D, Pose2
 def feature_counts(scan: Scan, seed: int) -> dict[str, Any]:
     """The thesis's feature counts for ``scan``, with its thresholds."""
     from localizers.features import (
-        RansacParams,
         ransac_lines,
         scan_points,
         split_and_merge,
@@ -79,7 +86,7 @@ def feature_counts(scan: Scan, seed: int) -> dict[str, Any]:
             "thesis": THESIS_COUNTS[key],
         }
     lines = ransac_lines(pts, np.random.default_rng(seed),
-                         RansacParams(threshold=0.05, min_points=20), beams=beams)
+                         _thesis_ransac(), beams=beams)
     out["ransac_0.05_20"] = {"lines": len(lines), "end_points": 2 * len(lines),
                              "thesis": THESIS_COUNTS["ransac_0.05_20"]}
     return out
@@ -137,11 +144,11 @@ def figure_split_merge(scan: Scan, threshold: float, counts: dict[str, Any], pat
 
 
 def figure_ransac(scan: Scan, seed: int, counts: dict[str, Any], path: Path) -> Path:
-    from localizers.features import RansacParams, ransac_lines, scan_points
+    from localizers.features import ransac_lines, scan_points
 
     pts, beams = scan_points(scan)
     lines = ransac_lines(pts, np.random.default_rng(seed),
-                         RansacParams(threshold=0.05, min_points=20), beams=beams)
+                         _thesis_ransac(), beams=beams)
     c = counts["ransac_0.05_20"]
     fig, ax = _axes(f"RANSAC, 0.05 m and 20 points: {c['lines']} lines, {c['end_points']} "
                     f"end points (thesis fig. 4.2: {c['thesis']} features)")

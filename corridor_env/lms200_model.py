@@ -245,7 +245,7 @@ class SimulatedLMS200:
         single = ranges.shape == self._noise.shape  # one scan: reuse the scratch buffers
         noise = self._noise if single else np.empty(ranges.shape)
         if c.sigma > 0.0:
-            rng.standard_normal(out=noise)
+            _standard_normal(rng, noise)
         else:
             noise.fill(0.0)
         invalid = self._invalid if single else np.empty(ranges.shape, dtype=np.bool_)
@@ -295,32 +295,44 @@ class SimulatedLMS200:
         return self.measure_with_observation(world, pose, stamp, rng)[0]
 
 
+# numba draws a Generator's normals with numpy's own ziggurat (the same stream, tested), about
+# 3x faster than numpy's loop, but unboxing the Generator costs some 7 us per call: from this
+# many draws on (a batch of scans) the kernel pays off.
+_KERNEL_NORMALS = 2048
+
+
+@njit(cache=True)
+def _normals_kernel(rng, out):
+    for i in range(out.shape[0]):
+        out[i] = rng.standard_normal()
+
+
+def _standard_normal(rng: np.random.Generator, out: NDArray[np.float64]) -> None:
+    """Fill ``out`` with ``rng.standard_normal(out=out)``'s values (same draws, same order)."""
+    if out.size >= _KERNEL_NORMALS:
+        _normals_kernel(rng, out.reshape(-1))
+    else:
+        rng.standard_normal(out=out)
+
+
 @njit(cache=True, error_model="numpy")
 def _quantize(true_r, bias, noise, sigma, step, range_max, invalid, out_r, out_obs):
     """Readings from exact ranges: add the systematic offset (``bias`` repeats when it is
     shorter than the readings) and the noise, round to the range step, clamp at 0; no hit or beyond
     ``range_max`` -> +inf, ``invalid`` -> nan; the observation reads ``range_max`` for
-    both."""
+    both. Written with selects over rows of ``len(bias)`` readings so that it vectorizes."""
     n_bias = bias.shape[0]
-    for i in range(true_r.shape[0]):
-        t = true_r[i]
-        if invalid[i]:
-            out_r[i] = math.nan
-            out_obs[i] = range_max
-            continue
-        if not math.isfinite(t):
-            out_r[i] = math.inf
-            out_obs[i] = range_max
-            continue
-        v = math.floor((t + bias[i % n_bias] + sigma * noise[i]) / step + 0.5) * step
-        if v < 0.0:
-            v = 0.0
-        if v > range_max:
-            out_r[i] = math.inf
-            out_obs[i] = range_max
-        else:
-            out_r[i] = v
-            out_obs[i] = v
+    for g in range(true_r.shape[0] // n_bias):
+        o = g * n_bias
+        for b in range(n_bias):
+            i = o + b
+            t = true_r[i]
+            v = math.floor((t + bias[b] + sigma * noise[i]) / step + 0.5) * step
+            v = 0.0 if v < 0.0 else v
+            ok = math.isfinite(t) and v <= range_max and not invalid[i]
+            r = v if ok else math.inf
+            out_r[i] = math.nan if invalid[i] else r
+            out_obs[i] = v if ok else range_max
 
 
 def _mix_edges(ranges: NDArray[np.float64], hit: NDArray[np.bool_], edge: float, p: float,

@@ -3,10 +3,11 @@
 ``E(dtheta, tx, ty) = (1/N) sum_i || q_i - (R(dtheta) p_i + T) ||^2``. The sum expands into
 six means of the points, so one evaluation costs O(1) whatever N is, and a whole
 population is evaluated in one compiled call. The steps (4.5.1): a random initial
-population around the prior; tournament selection of parents; blend crossover; Gaussian mutation whose scale
-shrinks each generation; the best ``elite`` individuals pass unchanged; it stops when the
-best objective improved by less than ``tolerance`` over ``stall_generations`` generations,
-or after ``max_generations``. Every draw comes from the caller's Generator.
+population around the prior; tournament selection of parents; blend crossover; Gaussian
+mutation whose scale shrinks each generation; the best ``elite`` individuals pass
+unchanged; it stops when the best objective improved by less than ``tolerance`` over
+``stall_generations`` generations, or after ``max_generations``. Every draw comes from
+the caller's Generator.
 """
 
 from __future__ import annotations
