@@ -46,6 +46,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true",
                         help="a shorter potential-field episode (for tests)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the simulated scans")
+    parser.add_argument("--check", type=Path, default=None, metavar="DIR",
+                        help="re-run the experiments of DIR/counts.json (same seed and --quick) "
+                             "and confirm identical counts, instead of writing figures")
 
 
 def corridor_scans(seed: int, steps: int = 4) -> tuple[Scan, Scan, Pose2D, Pose2D, Pose2D]:
@@ -249,24 +252,55 @@ def figure_local_minimum(quick: bool, seed: int, path: Path) -> tuple[Path, dict
                               "final_position": [round(float(v), 3) for v in true[-1, :2]]}
 
 
-def run(args: argparse.Namespace) -> int:
-    """Write the figures and ``counts.json``; print the counts beside the thesis's."""
+def experiments(out: Path, seed: int, quick: bool) -> dict[str, Any]:
+    """Draw every figure into ``out`` and return the counts (with the run's settings)."""
     import matplotlib
 
     matplotlib.use("Agg")
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    first, second, first_pose, second_pose, mount = corridor_scans(args.seed)
-    counts = feature_counts(first, args.seed)
+    first, second, first_pose, second_pose, mount = corridor_scans(seed)
+    counts = feature_counts(first, seed)
+    counts["config"] = {"seed": seed, "quick": quick}
     figure_scan(first, out / "fig3_2_scan.png")
     figure_split_merge(first, 0.20, counts, out / "fig3_3_split_merge_020.png")
     figure_split_merge(first, 0.10, counts, out / "fig3_4_split_merge_010.png")
-    figure_ransac(first, args.seed, counts, out / "fig4_2_ransac.png")
+    figure_ransac(first, seed, counts, out / "fig4_2_ransac.png")
     _, counts["association"] = figure_association(first, second, out / "fig3_11_association.png")
     _, counts["walls"] = figure_walls((first, second), (first_pose, second_pose), mount,
                                       out / "fig5_3_8_walls.png")
-    _, counts["local_minimum"] = figure_local_minimum(args.quick, args.seed,
+    _, counts["local_minimum"] = figure_local_minimum(quick, seed,
                                                       out / "fig6_2_local_minimum.png")
+    return counts
+
+
+def check(folder: Path) -> int:
+    """Re-run the experiments recorded in ``folder/counts.json``; 0 when the counts agree."""
+    import tempfile
+
+    stored_path = folder / "counts.json"
+    if not stored_path.is_file():
+        raise ValueError(f"--check {folder}: no counts.json there")
+    stored = json.loads(stored_path.read_text())
+    config = stored.get("config")
+    if not isinstance(config, dict) or not {"seed", "quick"} <= set(config):
+        raise ValueError(f"{stored_path}: no 'config' with 'seed' and 'quick'")
+    with tempfile.TemporaryDirectory() as tmp:
+        fresh = json.loads(json.dumps(experiments(Path(tmp), int(config["seed"]),
+                                                  bool(config["quick"]))))
+    differing = sorted(k for k in set(stored) | set(fresh) if stored.get(k) != fresh.get(k))
+    if differing:
+        print(f"thesis --check {folder}: different [{', '.join(differing)}]")
+        return 1
+    print(f"thesis --check {folder}: identical ({len(stored)} entries)")
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    """Write the figures and ``counts.json``; print the counts beside the thesis's."""
+    if args.check is not None:
+        return check(Path(args.check))
+    out = Path(args.out)
+    counts = experiments(out, args.seed, args.quick)
     (out / "counts.json").write_text(json.dumps(counts, indent=1) + "\n")
     print(f"Feature counts on the simulated '{SCENARIO}' corridor scan ({counts['points']} points)")
     print(f"{'method':<28}{'measured':>24}{'thesis':>8}")

@@ -10,7 +10,7 @@ from benchmarks.__main__ import SUBCOMMANDS, build_parser
 EVERY = ("--quick", "--out")
 SWEEP = ("--jobs", "--backend", "--address", "--check")
 FIGURES_ONLY = ("thesis",)
-"""Subcommands that draw figures and keep no records, so the sweep options do not apply."""
+"""Subcommands that draw figures in one process and keep no records: no --jobs/--backend."""
 
 
 @pytest.mark.parametrize("name", list(SUBCOMMANDS))
@@ -21,7 +21,7 @@ def test_every_subcommand_has_help_with_the_common_options(name, capsys):
     assert exit_info.value.code == 0
     text = capsys.readouterr().out
     assert f"benchmarks {name}" in text
-    wanted = EVERY if name in FIGURES_ONLY else EVERY + SWEEP
+    wanted = EVERY + ("--check",) if name in FIGURES_ONLY else EVERY + SWEEP
     missing = [option for option in wanted if option not in text]
     assert not missing, f"{name} lacks {missing}"
 

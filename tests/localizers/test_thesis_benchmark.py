@@ -31,3 +31,17 @@ def test_thesis_benchmark_writes_figures_and_consistent_counts(tmp_path, capsys)
     assert np.isfinite(counts["walls"]["scan_1"]["left"])
     out = capsys.readouterr().out
     assert "split & merge 0.20 m" in out and "thesis" in out
+
+
+def test_thesis_check_reproduces_counts_and_detects_a_change(tmp_path, capsys):
+    parser = argparse.ArgumentParser()
+    thesis.add_arguments(parser)
+    assert thesis.run(parser.parse_args(["--out", str(tmp_path), "--quick"])) == 0
+    assert thesis.run(parser.parse_args(["--check", str(tmp_path)])) == 0
+    assert "identical" in capsys.readouterr().out
+    path = tmp_path / "counts.json"
+    counts = json.loads(path.read_text())
+    counts["split_merge_0.20"]["segments"] += 1
+    path.write_text(json.dumps(counts))
+    assert thesis.run(parser.parse_args(["--check", str(tmp_path)])) == 1
+    assert "different [split_merge_0.20]" in capsys.readouterr().out
