@@ -172,6 +172,8 @@ class SimulatedLMS200:
         self._sensor_heading: float | NDArray[np.float64] = 0.0  # of the latest cast [rad]
         self._noise = np.empty(c.n_beams)
         self._invalid = np.empty(c.n_beams, dtype=np.bool_)
+        self._batch_noise = np.empty((0, c.n_beams))  # the same for a batch of scans
+        self._batch_invalid = np.empty((0, c.n_beams), dtype=np.bool_)
         self.cast_range = c.range_max + 1.0  # [m] noise may pull a slightly farther hit in range
 
     @property
@@ -242,13 +244,17 @@ class SimulatedLMS200:
         if c.mixed_pixel_probability > 0.0:
             _mix_edges(ranges, np.isfinite(ranges), c.mixed_pixel_edge, c.mixed_pixel_probability,
                        rng)
-        single = ranges.shape == self._noise.shape  # one scan: reuse the scratch buffers
-        noise = self._noise if single else np.empty(ranges.shape)
+        single = ranges.shape == self._noise.shape
+        if not single and self._batch_noise.shape != ranges.shape:
+            self._batch_noise = np.empty(ranges.shape)
+            self._batch_invalid = np.empty(ranges.shape, dtype=np.bool_)
+        # scratch buffers of the latest shape, reused
+        noise = self._noise if single else self._batch_noise
         if c.sigma > 0.0:
             _standard_normal(rng, noise)
         else:
             noise.fill(0.0)
-        invalid = self._invalid if single else np.empty(ranges.shape, dtype=np.bool_)
+        invalid = self._invalid if single else self._batch_invalid
         invalid.fill(False)
         if c.weak_echo_probability > 0.0 or c.grazing_weak_echo_probability > 0.0:
             d = world.segment_direction(index.reshape(-1)).reshape(*index.shape, 2)

@@ -97,8 +97,8 @@ class Odometry:
         if self.config.slip == 0.0:
             return 1.0, 1.0
         slip = self.config.slip
-        return (max(1.0 - abs(rng.standard_normal()) * slip, 0.0),
-                max(1.0 - abs(rng.standard_normal()) * slip, 0.0))
+        left, right = rng.standard_normal(2).tolist()  # the same draws as two scalar ones
+        return max(1.0 - abs(left) * slip, 0.0), max(1.0 - abs(right) * slip, 0.0)
 
     def advance(self, left_speed: float, right_speed: float, dt: float) -> None:
         """Turn the wheels at nominal surface speeds [m/s] for ``dt`` [s], count the ticks

@@ -8,8 +8,12 @@ float64 ray/segment solution, so results match pymunk's ``segment_query_first`` 
 round-off. Written by hand in numba because profiling showed shapely/pymunk queries are
 ~30x too slow for the 20 us per 181-beam scan target (design section 8).
 
-One kernel, `cast_rays`, serves single scans, motion-distorted scans (one origin per
-beam) and the vector env's batch (all robots' beams flattened).
+`cast_rays` serves single scans, motion-distorted scans (one origin per beam) and the
+vector env's batch (all robots' beams flattened). A batch of scans from poses in a world
+with few segments per beam goes through a second exact kernel instead, the angular sweep
+(`_sweep_source`): per pose and segment it tests only the beams inside the angle the
+segment subtends (plus one beam each side), with the same float64 formula, so it returns
+the same bits as the grid walk (tested); profiling showed it 3-5x faster there.
 """
 
 from __future__ import annotations
@@ -28,22 +32,26 @@ _PAD = 1e-6  # [m] cells are widened by this when segments are registered (round
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _hit(ox, oy, dx, dy, ax, ay, ex, ey, best):
+    """(t, True) when the unit ray (ox, oy) + t (dx, dy) meets segment a + u e (u in [0, 1])
+    at 0 <= t < ``best``, else (best, False): the exact float64 ``t = cross(a - o, e) /
+    cross(d, e)``. Branch-free; a parallel segment gives a non-finite t or u and fails."""
+    wx = ax - ox
+    wy = ay - oy
+    den = dx * ey - dy * ex
+    t = (wx * ey - wy * ex) / den
+    u = (wx * dy - wy * dx) / den
+    hit = (t >= 0.0) & (t < best) & (u >= 0.0) & (u <= 1.0)
+    return (t if hit else best), hit
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _nearest(ox, oy, dx, dy, segs, lo, hi, best, best_i, ids, id_offset):
     """Nearest hit closer than ``best`` of the unit ray (ox, oy) + t (dx, dy) among
-    ``segs[lo:hi]`` (point-direction form a + u e, u in [0, 1]): the exact float64
-    ``t = cross(a - o, e) / cross(d, e)``. Branch-free, so the loop vectorizes; a
-    parallel segment gives a non-finite t or u and fails the tests. Returns (best, id),
-    the id from ``ids[k]``, or ``k + id_offset`` when ``ids`` is empty."""
+    ``segs[lo:hi]`` (point-direction form, see `_hit`), so the loop vectorizes. Returns
+    (best, id), the id from ``ids[k]``, or ``k + id_offset`` when ``ids`` is empty."""
     for k in range(lo, hi):
-        ex = segs[k, 2]
-        ey = segs[k, 3]
-        wx = segs[k, 0] - ox
-        wy = segs[k, 1] - oy
-        den = dx * ey - dy * ex
-        t = (wx * ey - wy * ex) / den
-        u = (wx * dy - wy * dx) / den
-        hit = (t >= 0.0) & (t < best) & (u >= 0.0) & (u <= 1.0)
-        best = t if hit else best
+        best, hit = _hit(ox, oy, dx, dy, segs[k, 0], segs[k, 1], segs[k, 2], segs[k, 3], best)
         if ids.shape[0]:
             best_i = ids[k] if hit else best_i
         else:
@@ -158,6 +166,97 @@ def _cast_all_source(px, py, pc, ps, beam_c, beam_s, diagonal, max_range, n_stat
 _cast_all = njit(cache=True, error_model="numpy")(_cast_all_source)
 _cast_all_threaded = njit(cache=True, error_model="numpy", parallel=True)(_cast_all_source)
 _THREADED_RAYS = 4096  # rays per call from which the threaded build pays off
+
+_SECTOR_GUARD = 0.01  # [rad] a segment subtending within this of a half turn: test every beam
+_SWEEP_SEGMENTS_PER_BEAM = 0.75  # the sweep beats the grid below this many segments per beam
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _beam_span(start, width, a0, inv_inc, n_beams):
+    """Indices (lo, hi) of the beams at angles a0 + b inc within [start, start + width]
+    [rad], widened by one beam each side (round-off guard), clipped to the beams."""
+    lo = max(int(math.floor((start - a0) * inv_inc)) - 1, 0)
+    hi = min(int(math.ceil((start + width - a0) * inv_inc)) + 1, n_beams - 1)
+    return lo, hi
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _sweep_segment(ox, oy, theta, ax, ay, ex, ey, dxs, dys, a0, inv_inc, best, best_i, seg_id):
+    """Test segment a + u e against the beams (dxs, dys) from (ox, oy) that lie in the
+    angle it subtends (sensor heading ``theta``): the exact test of `_nearest`."""
+    n_beams = dxs.shape[0]
+    ux, uy = ax - ox, ay - oy
+    vx, vy = ux + ex, uy + ey
+    alpha = math.atan2(uy, ux) - theta
+    delta = math.atan2(vy, vx) - theta - alpha
+    delta = delta - 2.0 * math.pi if delta > math.pi else delta
+    delta = delta + 2.0 * math.pi if delta <= -math.pi else delta
+    start = alpha if delta >= 0.0 else alpha + delta
+    width = abs(delta)
+    start = start - 2.0 * math.pi if start > math.pi else start
+    start = start + 2.0 * math.pi if start <= -math.pi else start
+    if width > math.pi - _SECTOR_GUARD or min(ux * ux + uy * uy, vx * vx + vy * vy) < 1e-18:
+        spans = ((0, n_beams - 1), (0, -1))  # origin on or near the segment's line
+    else:  # the sector, and its copy one turn lower (a sector may straddle +/- pi)
+        spans = (_beam_span(start, width, a0, inv_inc, n_beams),
+                 _beam_span(start - 2.0 * math.pi, width, a0, inv_inc, n_beams))
+    for lo, hi in spans:
+        for b in range(lo, hi + 1):
+            t, hit = _hit(ox, oy, dxs[b], dys[b], ax, ay, ex, ey, best[b])
+            if hit:
+                best[b] = t
+                best_i[b] = seg_id
+
+
+def _sweep_source(px, py, pc, ps, beam_c, beam_s, a0, inv_inc, max_range, segs, moving,
+                  out_range, out_index):
+    """Every beam from every pose (ray g * B + b), pose by pose and segment by segment
+    (moving segments first, as `_cast_one`); beams at angles a0 + b / inv_inc [rad]."""
+    n_beams = beam_c.shape[0]
+    n_static = segs.shape[0]
+    for g in prange(px.shape[0]):
+        c, s = pc[g], ps[g]
+        ox, oy = px[g], py[g]
+        theta = math.atan2(s, c)
+        dxs = np.empty(n_beams)
+        dys = np.empty(n_beams)
+        for b in range(n_beams):  # as in `_cast_all_source`
+            dxs[b] = beam_c[b] * c - beam_s[b] * s
+            dys[b] = beam_s[b] * c + beam_c[b] * s
+        best = out_range[g * n_beams:(g + 1) * n_beams]
+        best_i = out_index[g * n_beams:(g + 1) * n_beams]
+        best[:] = max_range
+        best_i[:] = NO_SEGMENT
+        for k in range(moving.shape[0]):
+            _sweep_segment(ox, oy, theta, moving[k, 0], moving[k, 1], moving[k, 2], moving[k, 3],
+                           dxs, dys, a0, inv_inc, best, best_i, n_static + k)
+        for k in range(n_static):
+            _sweep_segment(ox, oy, theta, segs[k, 0], segs[k, 1], segs[k, 2], segs[k, 3],
+                           dxs, dys, a0, inv_inc, best, best_i, k)
+        for b in range(n_beams):
+            if best_i[b] < 0:
+                best[b] = math.inf
+
+
+_sweep = njit(cache=True, error_model="numpy")(_sweep_source)
+_sweep_threaded = njit(cache=True, error_model="numpy", parallel=True)(_sweep_source)
+
+
+@njit(cache=True, error_model="numpy")
+def _uniform_beams(beam_c, beam_s):
+    """(a0, 1 / increment) [rad] when the beams' angles step evenly (within a quarter step)
+    and increase over less than a full turn; (0, 0) otherwise."""
+    n = beam_c.shape[0]
+    if n < 2:
+        return 0.0, 0.0
+    a0 = math.atan2(beam_s[0], beam_c[0])
+    inc = (math.atan2(beam_s[n - 1], beam_c[n - 1]) - a0) / (n - 1)
+    if not 0.0 < inc * (n - 1) < 2.0 * math.pi:
+        return 0.0, 0.0
+    for b in range(n):
+        if abs(math.atan2(beam_s[b], beam_c[b]) - (a0 + b * inc)) > 0.25 * inc:
+            return 0.0, 0.0
+    return a0, 1.0 / inc
 
 
 @njit(cache=True, error_model="numpy")
@@ -305,8 +404,19 @@ def cast_rays(
     Casts every beam from every pose into ``out_*[g * B + b]``, or, with ``diagonal``
     (G == B), beam b from pose b only (one scan whose beams fire from different poses).
     ``moving`` (K, 4) holds moving segments in point-direction form (`to_point_direction`).
+    Several poses with evenly spaced beams and at most 0.75 segments per beam take the
+    angular sweep (same results); everything else walks the grid.
     """
-    threaded = not diagonal and px.shape[0] * beam_c.shape[0] >= _THREADED_RAYS
+    n_poses, n_beams = px.shape[0], beam_c.shape[0]
+    threaded = not diagonal and n_poses * n_beams >= _THREADED_RAYS
+    n_segments = grid.segments.shape[0] + moving.shape[0]
+    if not diagonal and n_poses > 1 and n_segments <= _SWEEP_SEGMENTS_PER_BEAM * n_beams:
+        a0, inv_inc = _uniform_beams(beam_c, beam_s)
+        if inv_inc > 0.0:
+            sweep = _sweep_threaded if threaded else _sweep
+            sweep(px, py, pc, ps, beam_c, beam_s, a0, inv_inc, max_range, grid.point_direction,
+                  moving, out_range, out_index)
+            return
     kernel = _cast_all_threaded if threaded else _cast_all
     kernel(px, py, pc, ps, beam_c, beam_s, diagonal, max_range, grid.segments.shape[0],
               grid.x0, grid.y0, grid.cell, grid.nx, grid.ny, grid.cell_start, grid.cell_items,

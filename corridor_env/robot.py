@@ -13,7 +13,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
 import pymunk
 import shapely
 
@@ -51,10 +50,17 @@ class RobotConfig:
             raise ValueError(f"RobotConfig.substeps must be a positive integer, got {self.substeps!r}")
 
 
+_UNIT_BOX = ((-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0))
+
+
 def footprint(config: RobotConfig, pose: Pose2D) -> shapely.Polygon:
-    """The robot's box at ``pose`` as a shapely polygon [m]."""
-    half = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * (config.length / 2, config.width / 2)
-    return shapely.Polygon(pose.transform_points(half))
+    """The robot's box at ``pose`` as a shapely polygon [m] (corners as
+    `Pose2D.transform_points` maps them, in plain floats: the vector env's resets call
+    this per robot)."""
+    c, s = math.cos(pose.theta), math.sin(pose.theta)
+    hl, hw = config.length / 2, config.width / 2
+    return shapely.polygons([(pose.x + c * (ux * hl) - s * (uy * hw),
+                              pose.y + s * (ux * hl) + c * (uy * hw)) for ux, uy in _UNIT_BOX])
 
 
 def fits(config: RobotConfig, free_space, pose: Pose2D) -> bool:
@@ -104,21 +110,22 @@ class Robot:
         c = self.config
         dv = c.max_wheel_accel * dt
         vmax = c.max_wheel_speed
-        out = []
-        for target, now in ((left, self.wheel_speeds[0]), (right, self.wheel_speeds[1])):
-            target = min(max(target, -vmax), vmax)
-            out.append(min(max(target, now - dv), now + dv))
-        self.wheel_speeds = (out[0], out[1])
+        now_left, now_right = self.wheel_speeds
+        left = min(max(min(max(left, -vmax), vmax), now_left - dv), now_left + dv)
+        right = min(max(min(max(right, -vmax), vmax), now_right - dv), now_right + dv)
+        self.wheel_speeds = (left, right)
         return self.wheel_speeds
 
     def before_substep(self, h: float) -> None:
         """Set the body's velocity from the wheels' true ground speeds for a pymunk step
         of ``h`` [s] (called by `World.step`). The velocity points along the heading at
         mid-step, so pymunk's Euler step follows the arc to second order."""
-        vl = self.wheel_speeds[0] * self.ground_scale[0]
-        vr = self.wheel_speeds[1] * self.ground_scale[1]
+        (left, right), (scale_left, scale_right) = self.wheel_speeds, self.ground_scale
+        vl = left * scale_left
+        vr = right * scale_right
         v = 0.5 * (vl + vr)
         w = (vr - vl) / self.true_track
-        a = self.body.angle + 0.5 * w * h
-        self.body.velocity = (v * math.cos(a), v * math.sin(a))
-        self.body.angular_velocity = w
+        body = self.body
+        a = body.angle + 0.5 * w * h
+        body.velocity = (v * math.cos(a), v * math.sin(a))
+        body.angular_velocity = w

@@ -139,6 +139,9 @@ class CorridorVectorEnv(VectorEnv):
         self._vel_col = layout[pb.BodyFields.VELOCITY][0]
         self._ang_col = layout[pb.BodyFields.ANGULAR_VELOCITY][0]
         self._set_buf = np.zeros((self._n_bodies, layout.float_stride))
+        get = pb.get_body_layout(_GET_FIELDS)  # columns of the state read after a step
+        self._get_cols = (get[pb.BodyFields.POSITION][0], get[pb.BodyFields.ANGLE][0],
+                          get[pb.BodyFields.VELOCITY][0])
         self._setter = pb.Buffer()
         self._setter.set_float_buf(self._set_buf)
         self._buffer = pb.Buffer()
@@ -149,6 +152,7 @@ class CorridorVectorEnv(VectorEnv):
         rng = self.np_random
         layout = self.world.layout
         cfg = self.odometry_config
+        amplitude = self.laser.config.systematic_amplitude
         for k in which:
             for _ in range(START_TRIES):
                 start = self.scenario.draw_start(rng)
@@ -159,7 +163,7 @@ class CorridorVectorEnv(VectorEnv):
                                  "draws leaves the robot clear of the walls")
             for _ in range(START_TRIES):
                 goal = self.scenario.draw_goal(rng)
-                if layout.free_space.contains(shapely.Point(goal)):
+                if shapely.contains_xy(layout.free_space, goal[0], goal[1]):
                     break
             else:
                 raise ValueError(f"scenario {self.scenario.name!r}: no goal in {START_TRIES} draws "
@@ -169,16 +173,19 @@ class CorridorVectorEnv(VectorEnv):
             body.angle = start.theta
             body.velocity = (0.0, 0.0)
             body.angular_velocity = 0.0
-            self._start[k] = start.as_array()
+            self._start[k] = self._pose[k] = (start.x, start.y, start.theta)
             self._goal[k] = goal
             g = Pose2D(goal[0], goal[1], 0.0).relative_to(start)
-            self._goal_odom[k] = np.clip([g.x, g.y], -POSITION_BOUND, POSITION_BOUND)
-            d = rng.standard_normal(3)
-            self._scale[k] = 1.0 + cfg.wheel_diameter_error * d[:2]
-            self._track[k] = self.robot_config.track_width * (1.0 + cfg.track_width_error * d[2])
-            a = self.laser.config.systematic_amplitude
-            self._bias[k] = rng.uniform(-a, a, self._bias.shape[1]) if a > 0 else 0.0
-            self._pose[k] = self._start[k]
+            b = POSITION_BOUND
+            self._goal_odom[k] = (min(max(g.x, -b), b), min(max(g.y, -b), b))
+            d0, d1, d2 = rng.standard_normal(3).tolist()
+            self._scale[k] = (1.0 + cfg.wheel_diameter_error * d0,
+                              1.0 + cfg.wheel_diameter_error * d1)
+            self._track[k] = self.robot_config.track_width * (1.0 + cfg.track_width_error * d2)
+            if amplitude > 0:
+                self._bias[k] = rng.uniform(-amplitude, amplitude, self._bias.shape[1])
+            else:
+                self._bias[k] = 0.0
             self._distance[k] = math.hypot(goal[0] - start.x, goal[1] - start.y)
         for k in which:
             self.world.space.reindex_shapes_for_body(self._bodies[k])
@@ -230,12 +237,13 @@ class CorridorVectorEnv(VectorEnv):
             self._reset_robots(restarting)
         # wheels: motor limit, then acceleration limit (as `Robot.command`)
         dv = c.max_wheel_accel * self.dt
-        target = np.clip(a, -c.max_wheel_speed, c.max_wheel_speed)
-        self._wheels = np.clip(target, self._wheels - dv, self._wheels + dv)
+        # np.minimum/np.maximum: np.clip's own arithmetic without its Python wrapper
+        target = np.minimum(np.maximum(a, -c.max_wheel_speed), c.max_wheel_speed)
+        self._wheels = np.minimum(np.maximum(target, self._wheels - dv), self._wheels + dv)
         self._wheels[restarting] = 0.0
         slip = self.odometry.slip_factors(rng)
         ground = self._wheels * self._scale * slip
-        v = ground.mean(axis=1)
+        v = (ground[:, 0] + ground[:, 1]) / 2.0  # the mean, as np.mean computes it
         w = (ground[:, 1] - ground[:, 0]) / self._track
         collided = self._physics(v, w)
         self.odometry.advance(self._wheels, self.dt)
@@ -275,11 +283,12 @@ class CorridorVectorEnv(VectorEnv):
         for row, m in self._mover_rows:
             buf[row, vc:vc + 2] = m.body.velocity
         theta = self._pose[:, 2]
-        for _ in range(substeps):
-            a = theta + 0.5 * w * h  # heading at mid-step, as `Robot.before_substep`
+        half_turn = 0.5 * w * h
+        buf[rows, ac] = w
+        for substep in range(substeps):
+            a = theta + half_turn  # heading at mid-step, as `Robot.before_substep`
             buf[rows, vc] = v * np.cos(a)
             buf[rows, vc + 1] = v * np.sin(a)
-            buf[rows, ac] = w
             pb.set_space_bodies(space, _SET_FIELDS, self._setter)
             space.step(h)
             self._buffer.clear()
@@ -288,16 +297,15 @@ class CorridorVectorEnv(VectorEnv):
                 k = self._robot_of_id.get(body_id)
                 if k is not None:
                     collided[k] = True
-            self._buffer.clear()
-            pb.get_space_bodies(space, pb.BodyFields.ANGLE, self._buffer)
-            theta = np.frombuffer(self._buffer.float_buf(), dtype=np.float64)[rows]
+            if substep + 1 < substeps:  # the next substep's heading
+                self._buffer.clear()
+                pb.get_space_bodies(space, pb.BodyFields.ANGLE, self._buffer)
+                theta = np.frombuffer(self._buffer.float_buf(), dtype=np.float64)[rows]
         world.place_movers(targets)
         self._buffer.clear()
         pb.get_space_bodies(space, _GET_FIELDS, self._buffer)
         state = np.frombuffer(self._buffer.float_buf(), dtype=np.float64).reshape(self._n_bodies, -1)
-        lay = pb.get_body_layout(_GET_FIELDS)
-        pa, pp, pv = lay[pb.BodyFields.ANGLE][0], lay[pb.BodyFields.POSITION][0], \
-            lay[pb.BodyFields.VELOCITY][0]
+        pp, pa, pv = self._get_cols
         self._pose[:, 0] = state[rows, pp]
         self._pose[:, 1] = state[rows, pp + 1]
         self._pose[:, 2] = wrap_angle(state[rows, pa])
@@ -337,11 +345,12 @@ class CorridorVectorEnv(VectorEnv):
         _, scan_obs = laser.readings(ranges.reshape(n, b), index.reshape(n, b), heading, self.world,
                                      self.np_random, bias=self._bias)
         odo = self.odometry
+        bound = POSITION_BOUND
         self._distance = np.hypot(self._goal[:, 0] - pose[:, 0], self._goal[:, 1] - pose[:, 1])
         obs = {
             "scan": scan_obs,
-            "odometry": np.column_stack([np.clip(odo.x, -POSITION_BOUND, POSITION_BOUND),
-                                         np.clip(odo.y, -POSITION_BOUND, POSITION_BOUND),
+            "odometry": np.column_stack([np.minimum(np.maximum(odo.x, -bound), bound),
+                                         np.minimum(np.maximum(odo.y, -bound), bound),
                                          odo.theta]).astype(np.float32),
             "goal": self._goal_odom.copy(),
         }

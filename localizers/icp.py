@@ -17,9 +17,11 @@ update matches the scan's points against a reference in the world frame:
 Correspondences are the nearest reference points within a gate that shrinks over the
 iterations, facing the sensor; residuals are point-to-line distances along the reference
 normals, weighted by a Cauchy kernel (outlier rejection for doors, people, clutter). The
-odometry increment is both the initial guess and a Gaussian prior, so directions the scan
-cannot see (a featureless corridor, one wall) follow odometry; they are listed in
-``Estimate.unobservable`` and such an estimate says ``ok=False``.
+odometry increment is both the initial guess and a Gaussian prior; directions the scan
+cannot see (a featureless corridor's length, one wall) are taken from the odometry
+prediction alone (solution remapping in `localizers.icp_core.icp_solve`) and listed in
+``Estimate.unobservable`` (robot frame); the other directions still come from the scan,
+so such an estimate is ``ok`` (as for the line-matching localizers).
 
 Kernels: `localizers.icp_core` (numba).
 """
@@ -36,6 +38,7 @@ from corridor_env.config import require_in, require_non_negative, require_positi
 from corridor_env.geometry import Pose2D, Scan
 from localizers.base import Estimate, Localizer
 from localizers.icp_core import build_grid, icp_solve, nearest_distances, scan_normals
+from localizers.mounting import as_mount, sensor_motion
 
 __all__ = ["ICPLocalizer", "ICPParams"]
 
@@ -55,24 +58,36 @@ class ICPParams:
     so tracking restarts. Points: beams beyond ``max_range_m`` [m] are dropped; reference
     normals come from ``normal_half_window`` neighbours either side, not across gaps over
     ``normal_max_gap_m`` [m], on locally straight surfaces (eigenvalue ratio at most
-    ``normal_max_flatness``). Solve: gate from ``gate_start_m`` down to ``gate_end_m``
+    ``normal_max_flatness``), each fit reaching at least ``normal_radius_m`` [m] either
+    side where the gaps allow. Solve: gate from ``gate_start_m`` down to ``gate_end_m``
     [m] by ``gate_decay`` per iteration, at most ``max_iterations``; Cauchy kernel scale
     ``kernel_m`` [m]; range noise ``sigma_m`` [m]; stop below ``tol_m`` [m] and
     ``tol_rad`` [rad]. Prior: odometry increment noise ``odom_sigma_m`` [m] +
     ``odom_sigma_per_m`` per metre moved, ``odom_sigma_rad`` [rad] + ``odom_sigma_per_rad``
     per radian turned. Acceptance: at least ``min_points`` valid points, a share of at
     least ``min_matched_fraction`` matched; a direction whose scan information
-    (eigenvalue) is below ``min_information`` [1/m^2] is unobservable.
+    (eigenvalue) is below ``min_information`` [1/m^2] is unobservable and taken from the
+    odometry prediction. ``laser_mount``: the scanner's pose on the robot (Pose2D or
+    (x [m], y [m], theta [rad])); scans are in its frame, estimates are robot poses.
+
+    The defaults (a submap of the last 5 keyframes, one every 0.2 m or 0.1 rad) are
+    scan-to-submap matching. Plain scan-to-scan (``submap_scans=1``,
+    ``keyframe_distance_m=0``, ``keyframe_angle_rad=0``) drifts more than odometry on the
+    simulated LMS 200: its per-beam systematic range offsets (up to 4 cm, the same in
+    every scan) give every increment between two nearby scans the same small bias
+    (~1 mrad per 5 cm step in a corridor), which adds up over hundreds of updates; a
+    keyframe 0.2 m back decorrelates the offsets and is matched 4x less often.
     """
 
     reference: str = "keyframes"
-    submap_scans: int = 1
-    keyframe_distance_m: float = 0.0
-    keyframe_angle_rad: float = 0.0
+    submap_scans: int = 5
+    keyframe_distance_m: float = 0.2
+    keyframe_angle_rad: float = 0.1
     map_spacing_m: float = 0.15
     max_failures: int = 3
     max_range_m: float = 40.0
     normal_half_window: int = 3
+    normal_radius_m: float = 0.3
     normal_max_gap_m: float = 0.25
     normal_max_flatness: float = 0.1
     gate_start_m: float = 0.5
@@ -90,8 +105,10 @@ class ICPParams:
     min_points: int = 20
     min_matched_fraction: float = 0.3
     min_information: float = 1e3
+    laser_mount: Pose2D = Pose2D()
 
     def __post_init__(self) -> None:
+        as_mount(self)
         require_in(self, "reference", ("keyframes", "map"))
         for name in ("submap_scans", "max_failures", "normal_half_window", "max_iterations",
                      "min_points"):
@@ -101,7 +118,8 @@ class ICPParams:
         require_positive(self, "map_spacing_m", "max_range_m", "normal_max_gap_m",
                          "gate_start_m", "gate_end_m", "kernel_m", "sigma_m", "tol_m",
                          "tol_rad", "odom_sigma_m", "odom_sigma_rad")
-        require_non_negative(self, "keyframe_distance_m", "keyframe_angle_rad",
+        require_non_negative(self, "normal_radius_m", "keyframe_distance_m",
+                             "keyframe_angle_rad",
                              "odom_sigma_per_m", "odom_sigma_per_rad", "min_information")
         require_range(self, "normal_max_flatness", 0.0, 1.0)
         require_range(self, "gate_decay", 0.0, 1.0)
@@ -127,10 +145,11 @@ class ICPLocalizer(Localizer):
         return np.column_stack((r * np.cos(a), r * np.sin(a)))
 
     def _insert(self, points: np.ndarray, pose: Pose2D) -> None:
-        """Make the scan ``points`` at ``pose`` a keyframe and rebuild the reference."""
+        """Make the scan ``points`` at sensor pose ``pose`` a keyframe and rebuild the
+        reference."""
         p = self.params
-        normals, ok = scan_normals(points, p.normal_half_window, p.normal_max_gap_m,
-                                   p.normal_max_flatness)
+        normals, ok = scan_normals(points, p.normal_half_window, p.normal_radius_m,
+                                   p.normal_max_gap_m, p.normal_max_flatness)
         c, s = math.cos(pose.theta), math.sin(pose.theta)
         world = pose.transform_points(points[ok])
         world_normals = normals[ok] @ np.array([[c, s], [-s, c]])
@@ -172,12 +191,13 @@ class ICPLocalizer(Localizer):
         self._pieces: deque[tuple[np.ndarray, np.ndarray]] | list[tuple[np.ndarray, np.ndarray]]
         self._pieces = deque(maxlen=p.submap_scans) if p.reference == "keyframes" else []
         self._ref = np.zeros((0, 2))
-        self._insert(self.scan_points(scan), pose)
+        self._insert(self.scan_points(scan), pose.compose(p.laser_mount))
 
     # -- update -------------------------------------------------------------------------
     def _prior(self, odom: Pose2D | None) -> np.ndarray:
-        """Information (3 x 3) of the predicted pose from the increment; the position
-        part is isotropic, so it is the same in the robot and the world frame."""
+        """Information (3 x 3) of the predicted sensor pose from its increment ``odom``;
+        the position part is isotropic, so it is the same in the sensor and the world
+        frame."""
         if odom is None:
             return np.zeros((3, 3))
         p = self.params
@@ -193,7 +213,7 @@ class ICPLocalizer(Localizer):
         if self._failures >= self.params.max_failures and points.shape[0] >= self.params.min_points:
             if self.params.reference == "keyframes":
                 self._pieces.clear()
-            self._insert(points, est.pose)
+            self._insert(points, est.pose.compose(self.params.laser_mount))
         return est
 
     def _update(self, scan: Scan, odom: Pose2D | None) -> Estimate:
@@ -205,11 +225,13 @@ class ICPLocalizer(Localizer):
         if self._ref.shape[0] < p.min_points:
             return self._fail(points, odom, f"the reference has only {self._ref.shape[0]} "
                                             f"usable points")
-        predicted = self._pose if odom is None else self._pose.compose(odom)
+        robot = self._pose if odom is None else self._pose.compose(odom)
+        predicted = robot.compose(p.laser_mount)  # the sensor's predicted pose
+        prior = self._prior(None if odom is None else sensor_motion(odom, p.laser_mount))
         x, h_data, matched, iterations, residual = icp_solve(
             points, self._ref, self._nrm, *self._grid, predicted.as_array(),
-            predicted.as_array(), self._prior(odom), p.gate_start_m, p.gate_end_m,
-            p.gate_decay, p.kernel_m, p.sigma_m, p.max_iterations, p.tol_m, p.tol_rad)
+            predicted.as_array(), prior, p.gate_start_m, p.gate_end_m, p.gate_decay,
+            p.kernel_m, p.sigma_m, p.max_iterations, p.tol_m, p.tol_rad, p.min_information)
         info = {"matched": int(matched), "points": int(points.shape[0]),
                 "iterations": int(iterations), "mean_residual_m": float(residual)}
         if not np.all(np.isfinite(x)):
@@ -218,22 +240,23 @@ class ICPLocalizer(Localizer):
         if share < p.min_matched_fraction:
             return self._fail(points, odom, f"ICP matched only {share:.0%} of the points "
                                             f"(need {p.min_matched_fraction:.0%})", info=info)
-        pose = Pose2D.from_array(x)
-        unobservable = self._unobservable(h_data)
+        sensor = Pose2D.from_array(x)
+        pose = sensor.compose(p.laser_mount.inverse())
+        unobservable = self._unobservable(h_data, pose.theta)
         self._failures = 0
-        moved = pose.relative_to(self._keyframe_pose)
+        moved = sensor.relative_to(self._keyframe_pose)
         if (math.hypot(moved.x, moved.y) >= p.keyframe_distance_m
                 or abs(moved.theta) >= p.keyframe_angle_rad):
-            self._insert(points, pose)
-        if unobservable:
-            return Estimate(pose=pose, ok=False, unobservable=unobservable, info=info,
-                            reason=f"the scan leaves {', '.join(unobservable)} unobservable "
-                                   f"(taken from odometry)")
-        return Estimate(pose=pose, info=info)
+            self._insert(points, sensor)
+        return Estimate(pose=pose, unobservable=unobservable, info=info)
 
-    def _unobservable(self, h_data: np.ndarray) -> tuple[str, ...]:
-        """Axes dominating the eigenvectors whose scan information is too small."""
+    def _unobservable(self, h_data: np.ndarray, theta: float) -> tuple[str, ...]:
+        """Robot-frame axes (robot heading ``theta`` [rad]) dominating the eigenvectors of
+        the scan information ``h_data`` (world frame) below ``min_information``: the
+        directions `icp_solve` took from the odometry prediction."""
         values, vectors = np.linalg.eigh(h_data)
-        weak = {_AXES[int(np.argmax(np.abs(vectors[:, k])))]
-                for k in range(3) if values[k] < self.params.min_information}
-        return tuple(a for a in _AXES if a in weak)
+        weak = vectors[:, values < self.params.min_information]
+        c, s = math.cos(theta), math.sin(theta)
+        robot = np.vstack([c * weak[0] + s * weak[1], -s * weak[0] + c * weak[1], weak[2]])
+        axes = {_AXES[int(np.argmax(np.abs(robot[:, k])))] for k in range(weak.shape[1])}
+        return tuple(a for a in _AXES if a in axes)

@@ -24,19 +24,36 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["scan_normals", "build_grid", "nearest_distances", "icp_solve", "GRID_MAX_CELLS"]
+__all__ = ["GRID_MAX_CELLS", "PIN_INFORMATION", "build_grid", "icp_solve", "nearest_distances",
+           "scan_normals"]
 
 GRID_MAX_CELLS = 1 << 20
 """The grid coarsens its cells rather than allocate more than this many."""
 
+PIN_INFORMATION = 1e12
+"""Information [1/m^2 or 1/rad^2] that pins an unobservable direction to the prior."""
+
 
 @njit(cache=True)
-def scan_normals(points: np.ndarray, half_window: int, max_gap: float,
+def _far(points: np.ndarray, i: int, j: int, radius: float) -> bool:
+    """Whether point ``j`` is farther than ``radius`` [m] from point ``i``."""
+    dx = points[j, 0] - points[i, 0]
+    dy = points[j, 1] - points[i, 1]
+    return dx * dx + dy * dy > radius * radius
+
+
+@njit(cache=True)
+def scan_normals(points: np.ndarray, half_window: int, radius: float, max_gap: float,
                  max_flatness: float) -> tuple[np.ndarray, np.ndarray]:
     """Unit normals of beam-ordered points from a PCA of each point's neighbours.
 
-    Neighbours are the points up to ``half_window`` places either side, walking outwards
-    only while consecutive points are closer than ``max_gap`` [m]. A point gets a normal
+    Neighbours are found walking outwards either side, only while consecutive points are
+    closer than ``max_gap`` [m], and as long as the neighbour is one of the ``half_window``
+    nearest places or lies within ``radius`` [m] of the point. The radius keeps the fit
+    at least about ``2 radius`` long where beams are dense (close walls): there the
+    range errors (a few cm, partly systematic per beam and so the same in every scan)
+    are comparable to the beam spacing, and a few-beam fit gives tilted normals that
+    invent information along a wall (a corridor's length). A point gets a normal
     (``ok``) when it has at least 3 points in its neighbourhood and the smaller eigenvalue
     of their covariance is at most ``max_flatness`` times the larger (a locally straight
     surface). Normals point towards the sensor (origin).
@@ -46,17 +63,19 @@ def scan_normals(points: np.ndarray, half_window: int, max_gap: float,
     ok = np.zeros(n, dtype=np.bool_)
     for i in range(n):
         lo = i
-        while lo > 0 and i - lo < half_window:
+        while lo > 0:
             dx = points[lo, 0] - points[lo - 1, 0]
             dy = points[lo, 1] - points[lo - 1, 1]
-            if dx * dx + dy * dy > max_gap * max_gap:
+            if dx * dx + dy * dy > max_gap * max_gap or (
+                    i - lo >= half_window and _far(points, i, lo - 1, radius)):
                 break
             lo -= 1
         hi = i
-        while hi < n - 1 and hi - i < half_window:
+        while hi < n - 1:
             dx = points[hi + 1, 0] - points[hi, 0]
             dy = points[hi + 1, 1] - points[hi, 1]
-            if dx * dx + dy * dy > max_gap * max_gap:
+            if dx * dx + dy * dy > max_gap * max_gap or (
+                    hi - i >= half_window and _far(points, i, hi + 1, radius)):
                 break
             hi += 1
         m = hi - lo + 1
@@ -184,13 +203,19 @@ def icp_solve(src: np.ndarray, ref: np.ndarray, nrm: np.ndarray, meta: np.ndarra
               start: np.ndarray, order: np.ndarray, x0: np.ndarray, prior_mean: np.ndarray,
               prior_info: np.ndarray, gate_start: float, gate_end: float, gate_decay: float,
               kernel_m: float, sigma_m: float, max_iterations: int, tol_m: float,
-              tol_rad: float) -> tuple[np.ndarray, np.ndarray, int, int, float]:
+              tol_rad: float, min_information: float,
+              ) -> tuple[np.ndarray, np.ndarray, int, int, float]:
     """Robust point-to-line Gauss-Newton from ``x0``; see the module docstring.
 
     The correspondence gate shrinks from ``gate_start`` to ``gate_end`` [m] by the factor
     ``gate_decay`` per iteration; the solve stops once the gate is at its end and a step
-    is below ``tol_m`` and ``tol_rad``. Returns ``(x, H_data, n_matched, iterations,
-    mean_abs_residual)``; ``H_data`` is the information of the scan term alone (3 x 3).
+    is below ``tol_m`` and ``tol_rad``. Degeneracy (solution remapping, Zhang, Kaess &
+    Singh 2016): every iteration, along each eigenvector of the scan information whose
+    eigenvalue is below ``min_information`` (e.g. a corridor's length, where only noise
+    in the normals says anything) the pose is pinned to ``prior_mean``, and the other
+    directions are solved given it; 0 turns this off. Returns ``(x, H_data, n_matched,
+    iterations, mean_abs_residual)``; ``H_data`` is the information of the scan term
+    alone (3 x 3).
     """
     x = x0.copy()
     gate = gate_start
@@ -246,6 +271,13 @@ def icp_solve(src: np.ndarray, ref: np.ndarray, nrm: np.ndarray, meta: np.ndarra
         d[2] = math.atan2(math.sin(d[2]), math.cos(d[2]))
         h += prior_info
         g += prior_info @ d
+        if min_information > 0.0:
+            values, vectors = np.linalg.eigh(h_data)
+            for k in range(3):
+                if values[k] < min_information:
+                    v = vectors[:, k]
+                    h += PIN_INFORMATION * np.outer(v, v)
+                    g += PIN_INFORMATION * v * (v @ d)
         if matched < 3 and prior_info[0, 0] <= 0.0:
             break
         damping = 1e-9 * (h[0, 0] + h[1, 1] + h[2, 2] + 1.0)  # keeps a degenerate h invertible

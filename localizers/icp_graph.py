@@ -26,6 +26,7 @@ from corridor_env.geometry import Pose2D, Scan, compose_arrays, relative_arrays
 from localizers.base import Estimate, Localizer
 from localizers.icp import ICPLocalizer, ICPParams
 from localizers.icp_core import build_grid, icp_solve, scan_normals
+from localizers.mounting import as_mount, robot_motion
 from localizers.pose_graph import optimize
 
 __all__ = ["ICPGraphLocalizer", "ICPGraphParams"]
@@ -44,6 +45,8 @@ class ICPGraphParams:
     [m], matched against ``loop_window_nodes`` nodes either side of the candidate with the
     gate starting at ``loop_gate_m`` [m]; accepted with a matched share of at least
     ``loop_min_matched`` and a mean residual of at most ``loop_max_residual_m`` [m].
+    ``laser_mount``: the scanner's pose on the robot (as in `ICPParams`); the graph's
+    nodes are robot poses.
     """
 
     submap_scans: int = 20
@@ -62,8 +65,10 @@ class ICPGraphParams:
     loop_gate_m: float = 1.0
     loop_min_matched: float = 0.7
     loop_max_residual_m: float = 0.03
+    laser_mount: Pose2D = Pose2D()
 
     def __post_init__(self) -> None:
+        as_mount(self)
         for name in ("submap_scans", "loop_min_age_nodes", "loop_window_nodes"):
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
@@ -101,8 +106,9 @@ class ICPGraphLocalizer(Localizer):
     def _local(self, scan: Scan) -> tuple[np.ndarray, np.ndarray]:
         """Points and normals of a scan in its own frame (normals only where defined)."""
         points = self._tracker.scan_points(scan)
-        normals, ok = scan_normals(points, self._icp.normal_half_window,
-                                   self._icp.normal_max_gap_m, self._icp.normal_max_flatness)
+        icp = self._icp
+        normals, ok = scan_normals(points, icp.normal_half_window, icp.normal_radius_m,
+                                   icp.normal_max_gap_m, icp.normal_max_flatness)
         return points, np.where(ok[:, None], normals, np.nan)
 
     def _update(self, scan: Scan, odom: Pose2D | None) -> Estimate:
@@ -140,7 +146,7 @@ class ICPGraphLocalizer(Localizer):
 
     def _close_loop(self, i: int) -> tuple[int, int, np.ndarray, bool] | None:
         p = self.params
-        nodes = np.asarray(self._nodes)
+        nodes = compose_arrays(np.asarray(self._nodes), p.laser_mount.as_array())  # sensors
         old = i - p.loop_min_age_nodes
         if old <= 0:
             return None
@@ -167,12 +173,12 @@ class ICPGraphLocalizer(Localizer):
         x, h, matched, _, residual = icp_solve(
             src, ref_a, nrm_a, *build_grid(ref_a, p.loop_gate_m), guess, guess, np.zeros((3, 3)),
             p.loop_gate_m, icp.gate_end_m, icp.gate_decay, icp.kernel_m, icp.sigma_m,
-            icp.max_iterations, icp.tol_m, icp.tol_rad)
+            icp.max_iterations, icp.tol_m, icp.tol_rad, 0.0)
         if (not np.all(np.isfinite(x)) or matched < p.loop_min_matched * src.shape[0]
                 or residual > p.loop_max_residual_m
                 or np.linalg.eigvalsh(h)[0] < icp.min_information):
             return None
-        return (j, i, x, True)
+        return (j, i, robot_motion(Pose2D.from_array(x), p.laser_mount).as_array(), True)
 
     def _optimize(self) -> None:
         p = self.params

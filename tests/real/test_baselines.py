@@ -118,10 +118,11 @@ def test_icp_one_wall_leaves_the_along_wall_direction_to_odometry(ray_cast):
     truth = Pose2D(0.3, 0.2, 0.05)
     odom = Pose2D(0.25, 0.15, 0.02)
     est = loc.update(ray_cast(wall, truth), odom)
-    assert not est.ok and est.unobservable == ("x",) and "x unobservable" in est.reason
+    assert est.ok and est.unobservable == ("x",)
     assert est.pose.y == pytest.approx(truth.y, abs=5e-3)
     assert est.pose.theta == pytest.approx(truth.theta, abs=2e-3)
-    assert est.pose.x == pytest.approx(odom.x, abs=0.03)
+    # the along-wall direction is the odometry prediction alone, not a blend with the scan
+    assert est.pose.x == pytest.approx(odom.x, abs=1e-6)
 
 
 def test_icp_parameters_are_validated():
@@ -170,3 +171,28 @@ def test_icp_restarts_its_reference_after_repeated_failures(ray_cast, room):
         reasons.append(est.reason)
     assert "matched only" in reasons[0] and "matched only" in reasons[1]
     assert est.ok  # the reference restarted at the second failure: tracking resumed
+
+
+@pytest.mark.parametrize("name", ["icp", "icp_graph"])
+@given(mx=st.floats(-0.3, 0.3), my=st.floats(-0.2, 0.2), mth=st.floats(-0.3, 0.3))
+def test_icp_with_a_laser_mount_tracks_the_robot(name, ray_cast, room, mx, my, mth):
+    """Scans from a scanner at ``mount`` on the robot, robot odometry: the estimates are
+    the robot's poses, the same as running in the scanner's frame without a mount."""
+    mount = Pose2D(mx, my, mth)
+    robot = localizers.make(name, laser_mount=(mx, my, mth))
+    sensor = localizers.make(name)
+    pose = Pose2D(-1.0, -1.2, 0.1)
+    robot.reset(ray_cast(room, pose.compose(mount)), pose)
+    sensor.reset(ray_cast(room, pose.compose(mount)), pose.compose(mount))
+    step = Pose2D(0.08, 0.0, 0.05)
+    odom = Pose2D(0.085, 0.005, 0.045)  # a slightly wrong increment
+    for _ in range(8):
+        pose = pose.compose(step)
+        scan = ray_cast(room, pose.compose(mount))
+        a = robot.update(scan, odom)
+        b = sensor.update(scan, mount.inverse().compose(odom).compose(mount))
+        assert a.ok and b.ok
+        assert a.pose.compose(mount).is_close(b.pose, atol=1e-4)
+    assert a.pose.distance_to(pose) < 5e-3 and abs(a.pose.theta - pose.theta) < 2e-3
+    with pytest.raises(ValueError, match="laser_mount"):
+        localizers.make(name, laser_mount="front")

@@ -1,0 +1,189 @@
+"""The speed kernels give the old results bit for bit: the angular-sweep batch ray cast
+equals the grid walk, numba's normals equal numpy's stream, the vectorized quantizer
+equals the sensor model's formula, and a vector-env robot sees what the single env sees."""
+
+import math
+
+import numpy as np
+import pymunk
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from corridor_env import scenarios
+from corridor_env.env import CorridorEnv
+from corridor_env.geometry import Pose2D
+from corridor_env.lms200_model import (
+    _KERNEL_NORMALS,
+    LMS200Config,
+    SimulatedLMS200,
+    _quantize,
+    _standard_normal,
+)
+from corridor_env.raycast import (
+    _SWEEP_SEGMENTS_PER_BEAM,
+    _THREADED_RAYS,
+    _cast_all,
+    _sweep,
+    _uniform_beams,
+    cast_rays,
+)
+from corridor_env.vector_env import CorridorVectorEnv
+from corridor_env.world import World
+
+
+def sample_poses(world, rng, n):
+    """Poses at random in and around the map, on walls and exactly on wall endpoints."""
+    segs = world.segments
+    lo, hi = segs.reshape(-1, 2).min(axis=0) - 1.0, segs.reshape(-1, 2).max(axis=0) + 1.0
+    free = np.column_stack([rng.uniform(lo[0], hi[0], n), rng.uniform(lo[1], hi[1], n)])
+    s = segs[rng.integers(0, len(segs), n)]
+    f = rng.uniform(0.0, 1.0, n)
+    f[: n // 4] = 0.0  # on an endpoint
+    on_wall = s[:, :2] + f[:, None] * (s[:, 2:] - s[:, :2])
+    xy = np.vstack([free, on_wall])
+    return np.column_stack([xy, rng.uniform(-math.pi, math.pi, len(xy))])
+
+
+def grid_and_sweep(world, laser, poses):
+    n, b = len(poses), laser.config.n_beams
+    args = (poses[:, 0].copy(), poses[:, 1].copy(), np.cos(poses[:, 2]), np.sin(poses[:, 2]),
+            laser.beam_cos, laser.beam_sin)
+    g = world.grid
+    grid_r, grid_i = np.empty(n * b), np.empty(n * b, dtype=np.int64)
+    _cast_all(*args, False, laser.cast_range, g.segments.shape[0], g.x0, g.y0, g.cell, g.nx,
+              g.ny, g.cell_start, g.cell_items, g.cell_segments, world._moving_pd, grid_r, grid_i)
+    a0, inv_inc = _uniform_beams(laser.beam_cos, laser.beam_sin)
+    assert inv_inc > 0.0
+    sweep_r, sweep_i = np.empty(n * b), np.empty(n * b, dtype=np.int64)
+    _sweep(*args, a0, inv_inc, laser.cast_range, g.point_direction, world._moving_pd, sweep_r,
+           sweep_i)
+    return grid_r, grid_i, sweep_r, sweep_i
+
+
+@pytest.mark.parametrize("name", scenarios.available())
+@pytest.mark.parametrize("variant", [(180, 1.0), (100, 0.25)])
+def test_sweep_equals_the_grid_walk_bit_for_bit(name, variant):
+    rng = np.random.default_rng(abs(hash((name, variant))) % 2**32)
+    world = World(scenarios.load(name).sample(np.random.default_rng(1)))
+    laser = SimulatedLMS200(LMS200Config(fov_deg=variant[0], resolution_deg=variant[1]))
+    grid_r, grid_i, sweep_r, sweep_i = grid_and_sweep(world, laser, sample_poses(world, rng, 40))
+    np.testing.assert_array_equal(sweep_r, grid_r)
+    np.testing.assert_array_equal(sweep_i, grid_i)
+
+
+@given(st.floats(0.3, 29.7), st.floats(-0.9, 0.9), st.floats(-math.pi, math.pi))
+def test_sweep_matches_pymunk(x, y, theta):
+    world = World(scenarios.load("straight"))
+    laser = SimulatedLMS200()
+    poses = np.array([[x, y, theta], [x, -y, -theta]])
+    _, _, ranges, _ = grid_and_sweep(world, laser, poses)
+    everything = pymunk.ShapeFilter()
+    for k, (px, py, th) in enumerate(poses):
+        for b, a in enumerate(laser.geometry.angles[::9]):
+            end = (px + 90.0 * math.cos(a + th), py + 90.0 * math.sin(a + th))
+            hit = world.space.segment_query_first((px, py), end, 0.0, everything)
+            got = ranges[k * 181 + 9 * b]
+            expected = hit.alpha * 90.0 if hit is not None else math.inf
+            assert got == expected or abs(got - expected) <= 1e-9
+
+
+def test_batches_in_small_worlds_take_the_threaded_sweep_and_agree_with_single_scans():
+    world = World(scenarios.load("cluttered").sample(np.random.default_rng(2)))
+    laser = SimulatedLMS200()
+    n_segments = world.segments.shape[0] + world._moving_pd.shape[0]
+    assert n_segments <= _SWEEP_SEGMENTS_PER_BEAM * laser.config.n_beams  # sweep applies
+    poses = sample_poses(world, np.random.default_rng(5), 12)
+    n, b = len(poses), laser.config.n_beams
+    assert n * b >= _THREADED_RAYS  # the multi-threaded build of the sweep
+    ranges, index = np.empty(n * b), np.empty(n * b, dtype=np.int64)
+    cast_rays(poses[:, 0].copy(), poses[:, 1].copy(), np.cos(poses[:, 2]), np.sin(poses[:, 2]),
+              laser.beam_cos, laser.beam_sin, False, laser.cast_range, world.grid,
+              world._moving_pd, ranges, index)
+    for k, pose in enumerate(poses):  # one pose per call: the grid walk
+        one, one_index = np.empty(b), np.empty(b, dtype=np.int64)
+        cast_rays(pose[:1].copy(), pose[1:2].copy(), np.cos(pose[2:]), np.sin(pose[2:]),
+                  laser.beam_cos, laser.beam_sin, False, laser.cast_range, world.grid,
+                  world._moving_pd, one, one_index)
+        np.testing.assert_array_equal(ranges[k * b:(k + 1) * b], one)
+        np.testing.assert_array_equal(index[k * b:(k + 1) * b], one_index)
+
+
+def test_uneven_beams_are_not_swept():
+    angles = np.array([-1.0, -0.2, 0.0, 1.0])
+    assert _uniform_beams(np.cos(angles), np.sin(angles)) == (0.0, 0.0)
+    angles = np.linspace(-1.0, 1.0, 5)
+    a0, inv_inc = _uniform_beams(np.cos(angles), np.sin(angles))
+    assert a0 == pytest.approx(-1.0) and inv_inc == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize("n", [1, 181, _KERNEL_NORMALS, 64 * 181])
+def test_normals_are_the_generators_own_stream(n):
+    ours, theirs = np.random.default_rng(9), np.random.default_rng(9)
+    got = np.empty(n)
+    _standard_normal(ours, got)
+    np.testing.assert_array_equal(got, theirs.standard_normal(n))
+    assert ours.random() == theirs.random()  # both generators moved on by the same draws
+
+
+def test_quantizer_equals_the_sensor_formula():
+    rng = np.random.default_rng(3)
+    n_rows, n_beams = 5, 181
+    true = rng.uniform(-0.1, 90.0, n_rows * n_beams)
+    true[::11] = math.inf
+    true[5] = 0.001  # noise pulls it below zero: clamped
+    bias = rng.uniform(-0.04, 0.04, n_beams)
+    noise = rng.standard_normal(true.shape)
+    noise[5] = -5.0
+    bias[5] = 0.0
+    invalid = rng.random(true.shape) < 0.1
+    step, range_max, sigma = 0.01, 81.82, 0.005
+    r, obs = np.empty(true.shape), np.empty(true.shape, dtype=np.float32)
+    _quantize(true, bias, noise, sigma, step, range_max, invalid, r, obs)
+    v = np.floor((true + np.tile(bias, n_rows) + sigma * noise) / step + 0.5) * step
+    v = np.where(v < 0.0, 0.0, v)
+    expected = np.where(np.isfinite(true) & (v <= range_max), v, math.inf)
+    expected = np.where(invalid, math.nan, expected)
+    np.testing.assert_array_equal(r, expected)
+    np.testing.assert_array_equal(obs, np.where(np.isfinite(expected), expected, range_max)
+                                  .astype(np.float32))
+    assert r[5] == 0.0 and not invalid[5]
+
+
+FIXED = """
+name = "fixed"
+[[corridor]]
+path = [[0.0, 0.0], [30.0, 0.0]]
+width = 3.0
+[[obstacle]]
+shape = "box"
+center = [12.0, 0.9]
+size = [0.4, 0.4]
+[start]
+pose = [2.0, 0.3, 0.05]
+[goal]
+position = [28.0, 0.0]
+"""
+
+
+def test_vector_robot_sees_what_the_single_env_sees(tmp_path):
+    # no random errors: robot k of the vector env and the single env drive the same path
+    # and must read the same scans, the batch through the sweep, the env through the grid
+    exact = {"laser_config": {"sigma": 0.0, "systematic_error": 0.0},
+             "odometry_config": {"slip": 0.0, "wheel_diameter_error": 0.0,
+                                 "track_width_error": 0.0}}
+    path = tmp_path / "fixed.toml"
+    path.write_text(FIXED)
+    venv = CorridorVectorEnv(3, scenario=path, **exact)
+    env = CorridorEnv(scenario=path, **exact)
+    vobs, _ = venv.reset(seed=0)
+    obs, _ = env.reset(seed=0)
+    for a in np.random.default_rng(4).uniform(0.0, 0.8, (25, 2)):
+        vobs, _, _, _, vinfo = venv.step(np.tile(a, (3, 1)))
+        obs, _, _, _, info = env.step(a)
+        for k in range(3):
+            assert Pose2D(*vinfo["pose"][k]).is_close(info["pose"], atol=1e-9)
+            exact_k, _ = venv.laser.true_ranges(venv.world, Pose2D(*vinfo["pose"][k]))
+            expected = np.where(np.isfinite(exact_k), np.floor(exact_k / 0.01 + 0.5) * 0.01,
+                                venv.laser.config.range_max).astype(np.float32)
+            np.testing.assert_array_equal(vobs["scan"][k], expected)
