@@ -14,6 +14,7 @@ from benchmarks.real_data import replay_localizer
 from benchmarks.relations import score_relations
 from corridor_env.geometry import Pose2D, Scan
 from hardware.logs import read_carmen, read_relations
+from localizers.icp_core import scan_normals
 
 ICP_CONFIGS = [
     {},
@@ -196,3 +197,26 @@ def test_icp_with_a_laser_mount_tracks_the_robot(name, ray_cast, room, mx, my, m
     assert a.pose.distance_to(pose) < 5e-3 and abs(a.pose.theta - pose.theta) < 2e-3
     with pytest.raises(ValueError, match="laser_mount"):
         localizers.make(name, laser_mount="front")
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_scan_normals_average_out_per_beam_range_offsets(seed):
+    """A wall 1 m to the left seen with the LMS 200's +/-4 cm per-beam offsets: fits
+    reaching ``normal_radius_m`` give normals close to the wall's, so the wall says
+    almost nothing about the along-wall direction; seven-beam fits tilt far more."""
+    angles = -math.pi / 2 + np.arange(181) * math.pi / 180
+    angles = angles[angles > 0.15]
+    rng = np.random.default_rng(seed)
+    r = 1.0 / np.sin(angles) + rng.uniform(-0.04, 0.04, angles.size)
+    points = np.column_stack((r * np.cos(angles), r * np.sin(angles)))
+
+    def along_wall_information(radius: float) -> tuple[float, float, int]:
+        normals, ok = scan_normals(points, 3, radius, 0.25, 0.1)
+        assert np.all(normals[ok, 1] < 0)  # towards the sensor
+        nx, ny = normals[ok, 0], normals[ok, 1]
+        return float(np.sum(nx**2) / np.sum(ny**2)), float(np.abs(nx).max()), int(ok.sum())
+
+    wide, wide_max, wide_n = along_wall_information(0.3)
+    narrow, _, narrow_n = along_wall_information(0.0)
+    assert wide < 0.005 and wide_max < 0.2 and wide_n > 0.8 * angles.size
+    assert wide < 0.5 * narrow and wide_n > narrow_n
