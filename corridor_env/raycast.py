@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = ["SegmentGrid", "cast_rays", "to_point_direction", "NO_SEGMENT"]
@@ -147,7 +147,7 @@ def _cast_all_source(px, py, pc, ps, beam_c, beam_s, diagonal, max_range, n_stat
     from every pose (ray g * B + b), or with ``diagonal`` beam b from pose b only."""
     n_beams = beam_c.shape[0]
     n_poses = 1 if diagonal else px.shape[0]
-    for g in prange(n_poses):
+    for g in range(n_poses):
         for b in range(n_beams):
             p = b if diagonal else g
             c, s = pc[p], ps[p]
@@ -160,12 +160,10 @@ def _cast_all_source(px, py, pc, ps, beam_c, beam_s, diagonal, max_range, n_stat
             out_index[r] = i
 
 
-# One kernel source, compiled twice: serial for one scan (no thread start-up cost) and
-# multi-threaded over the poses of a batch; rays are independent, so both give identical
-# results.
+# Serial builds only: numba's threaded builds (parallel=True) measured bimodal on the shared
+# 2-core machine (28 us or 1-2 ms per 64-robot batch, when the partner thread is descheduled),
+# and pytest -n 2 keeps both cores busy anyway.
 _cast_all = njit(cache=True, error_model="numpy")(_cast_all_source)
-_cast_all_threaded = njit(cache=True, error_model="numpy", parallel=True)(_cast_all_source)
-_THREADED_RAYS = 4096  # rays per call from which the threaded build pays off
 
 _SECTOR_GUARD = 0.01  # [rad] a segment subtending within this of a half turn: test every beam
 _SWEEP_SEGMENTS_PER_BEAM = 0.75  # the sweep beats the grid below this many segments per beam
@@ -214,7 +212,7 @@ def _sweep_source(px, py, pc, ps, beam_c, beam_s, a0, inv_inc, max_range, segs, 
     (moving segments first, as `_cast_one`); beams at angles a0 + b / inv_inc [rad]."""
     n_beams = beam_c.shape[0]
     n_static = segs.shape[0]
-    for g in prange(px.shape[0]):
+    for g in range(px.shape[0]):
         c, s = pc[g], ps[g]
         ox, oy = px[g], py[g]
         theta = math.atan2(s, c)
@@ -239,7 +237,6 @@ def _sweep_source(px, py, pc, ps, beam_c, beam_s, a0, inv_inc, max_range, segs, 
 
 
 _sweep = njit(cache=True, error_model="numpy")(_sweep_source)
-_sweep_threaded = njit(cache=True, error_model="numpy", parallel=True)(_sweep_source)
 
 
 @njit(cache=True, error_model="numpy")
@@ -408,16 +405,13 @@ def cast_rays(
     angular sweep (same results); everything else walks the grid.
     """
     n_poses, n_beams = px.shape[0], beam_c.shape[0]
-    threaded = not diagonal and n_poses * n_beams >= _THREADED_RAYS
     n_segments = grid.segments.shape[0] + moving.shape[0]
     if not diagonal and n_poses > 1 and n_segments <= _SWEEP_SEGMENTS_PER_BEAM * n_beams:
         a0, inv_inc = _uniform_beams(beam_c, beam_s)
         if inv_inc > 0.0:
-            sweep = _sweep_threaded if threaded else _sweep
-            sweep(px, py, pc, ps, beam_c, beam_s, a0, inv_inc, max_range, grid.point_direction,
-                  moving, out_range, out_index)
+            _sweep(px, py, pc, ps, beam_c, beam_s, a0, inv_inc, max_range, grid.point_direction,
+                   moving, out_range, out_index)
             return
-    kernel = _cast_all_threaded if threaded else _cast_all
-    kernel(px, py, pc, ps, beam_c, beam_s, diagonal, max_range, grid.segments.shape[0],
+    _cast_all(px, py, pc, ps, beam_c, beam_s, diagonal, max_range, grid.segments.shape[0],
               grid.x0, grid.y0, grid.cell, grid.nx, grid.ny, grid.cell_start, grid.cell_items,
               grid.cell_segments, moving, out_range, out_index)

@@ -29,7 +29,7 @@ from gymnasium.vector.utils import batch_space
 
 from corridor_env.config import build
 from corridor_env.env import POSITION_BOUND, START_TRIES, RewardConfig, single_spaces
-from corridor_env.geometry import Pose2D, wrap_angle
+from corridor_env.geometry import wrap_angle
 from corridor_env.lms200_model import LMS200Config, SimulatedLMS200
 from corridor_env.odometry import BatchOdometry, OdometryConfig
 from corridor_env.robot import RobotConfig, fits
@@ -41,6 +41,8 @@ __all__ = ["CorridorVectorEnv"]
 _SET_FIELDS = pb.BodyFields.VELOCITY | pb.BodyFields.ANGULAR_VELOCITY
 _GET_FIELDS = pb.BodyFields.POSITION | pb.BodyFields.ANGLE | pb.BodyFields.VELOCITY
 _ARBITER_FIELDS = pb.ArbiterFields.BODY_A_ID | pb.ArbiterFields.BODY_B_ID
+_INFO_MASKS = tuple(f"_{k}" for k in ("pose", "odom_pose", "start_pose", "collision",
+                                      "goal_reached", "distance_to_goal", "sim_time"))
 
 
 class CorridorVectorEnv(VectorEnv):
@@ -129,7 +131,11 @@ class CorridorVectorEnv(VectorEnv):
         ids = pb.Buffer()
         pb.get_space_bodies(world.space, pb.BodyFields.BODY_ID, ids)
         order = list(memoryview(ids.int_buf()).cast("P"))
-        self._robot_rows = np.array([order.index(b.id) for b in self._bodies])
+        rows = np.array([order.index(b.id) for b in self._bodies])
+        first = int(rows[0])
+        contiguous = np.array_equal(rows, np.arange(first, first + len(rows)))
+        # the robots' rows in pymunk's body order; a slice (a view, faster) when contiguous
+        self._robot_rows = slice(first, first + len(rows)) if contiguous else rows
         self._mover_rows = [(order.index(m.body.id), m) for m in world.movers]
         self._robot_of_id = {b.id: k for k, b in enumerate(self._bodies)}
         self._n_bodies = len(order)
@@ -175,9 +181,13 @@ class CorridorVectorEnv(VectorEnv):
             body.angular_velocity = 0.0
             self._start[k] = self._pose[k] = (start.x, start.y, start.theta)
             self._goal[k] = goal
-            g = Pose2D(goal[0], goal[1], 0.0).relative_to(start)
+            # the goal in the odometry frame: `Pose2D.relative_to`'s arithmetic, without
+            # building two poses per robot
+            c, s = math.cos(start.theta), math.sin(start.theta)
+            dx, dy = goal[0] - start.x, goal[1] - start.y
+            gx, gy = c * dx + s * dy, -s * dx + c * dy
             b = POSITION_BOUND
-            self._goal_odom[k] = (min(max(g.x, -b), b), min(max(g.y, -b), b))
+            self._goal_odom[k] = (min(max(gx, -b), b), min(max(gy, -b), b))
             d0, d1, d2 = rng.standard_normal(3).tolist()
             self._scale[k] = (1.0 + cfg.wheel_diameter_error * d0,
                               1.0 + cfg.wheel_diameter_error * d1)
@@ -240,7 +250,8 @@ class CorridorVectorEnv(VectorEnv):
         # np.minimum/np.maximum: np.clip's own arithmetic without its Python wrapper
         target = np.minimum(np.maximum(a, -c.max_wheel_speed), c.max_wheel_speed)
         self._wheels = np.minimum(np.maximum(target, self._wheels - dv), self._wheels + dv)
-        self._wheels[restarting] = 0.0
+        if restarting.size:
+            self._wheels[restarting] = 0.0
         slip = self.odometry.slip_factors(rng)
         ground = self._wheels * self._scale * slip
         v = (ground[:, 0] + ground[:, 1]) / 2.0  # the mean, as np.mean computes it
@@ -249,9 +260,10 @@ class CorridorVectorEnv(VectorEnv):
         self.odometry.advance(self._wheels, self.dt)
         self._time += self.dt
         self._steps += 1
-        self._time[restarting] = 0.0  # a restarted robot stood still: its episode begins now
-        self._steps[restarting] = 0
-        prev = self._distance.copy()
+        if restarting.size:  # a restarted robot stood still: its episode begins now
+            self._time[restarting] = 0.0
+            self._steps[restarting] = 0
+        prev = self._distance  # `_observe` binds a new array
         obs, info = self._observe(collided)
         rc = self.reward_config
         reward = rc.progress_weight * (prev - self._distance) - rc.time_cost
@@ -300,7 +312,8 @@ class CorridorVectorEnv(VectorEnv):
             if substep + 1 < substeps:  # the next substep's heading
                 self._buffer.clear()
                 pb.get_space_bodies(space, pb.BodyFields.ANGLE, self._buffer)
-                theta = np.frombuffer(self._buffer.float_buf(), dtype=np.float64)[rows]
+                # a copy: with `rows` a slice this would view the buffer that is reused
+                theta = np.frombuffer(self._buffer.float_buf(), dtype=np.float64)[rows].copy()
         world.place_movers(targets)
         self._buffer.clear()
         pb.get_space_bodies(space, _GET_FIELDS, self._buffer)
@@ -364,7 +377,7 @@ class CorridorVectorEnv(VectorEnv):
             "sim_time": self._time.copy(),
         }
         everyone = np.ones(n, dtype=bool)
-        info.update({f"_{k}": everyone for k in list(info)})
+        info.update(dict.fromkeys(_INFO_MASKS, everyone))
         return obs, info
 
     def close_extras(self, **kwargs: Any) -> None:

@@ -158,7 +158,8 @@ class ICPLocalizer(Localizer):
         if p.reference == "keyframes":
             self._pieces.append((world, world_normals))
         elif self._ref.shape[0] > 0 and world.shape[0] > 0:
-            far = nearest_distances(world, self._ref, *self._grid) > p.map_spacing_m
+            far = (nearest_distances(world, self._ref, *self._grid, p.map_spacing_m)
+                   > p.map_spacing_m)
             self._pieces.append((world[far], world_normals[far]))
         else:
             self._pieces.append((world, world_normals))
@@ -168,7 +169,7 @@ class ICPLocalizer(Localizer):
         self._ref = np.concatenate([w for w, _ in self._pieces])
         self._nrm = np.concatenate([n for _, n in self._pieces])
         if self._ref.shape[0] > 0:
-            self._grid = build_grid(self._ref, self.params.gate_start_m)
+            self._grid = build_grid(self._ref, self.params.gate_end_m)
 
     def move_frame(self, transform: Pose2D) -> None:
         """Re-express everything in a corrected world frame: the pose, the keyframes and

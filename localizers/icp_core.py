@@ -127,7 +127,9 @@ def scan_normals(points: np.ndarray, half_window: int, radius: float, max_gap: f
 
 @njit(cache=True)
 def build_grid(points: np.ndarray, cell: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A uniform grid over ``points`` (M >= 1, 2) for fixed-radius neighbour queries.
+    """A uniform grid over ``points`` (M >= 1, 2) for fixed-radius neighbour queries (a
+    query searches as many cells as its radius needs, so small cells make the final,
+    narrow-gated iterations cheap on a dense submap).
 
     Returns ``meta = [min_x, min_y, cell, nx, ny]``, ``start`` (nx*ny+1) offsets and
     ``order`` (M): the points of cell ``c`` are ``order[start[c]:start[c+1]]``. Cells are
@@ -158,22 +160,28 @@ def build_grid(points: np.ndarray, cell: float) -> tuple[np.ndarray, np.ndarray,
 
 
 @njit(cache=True)
+def _reach(meta: np.ndarray, radius: float) -> int:
+    """How many grid cells either side hold every point within ``radius`` [m]."""
+    return max(1, int(math.ceil(radius / meta[2])))
+
+
+@njit(cache=True)
 def _nearest(qx: float, qy: float, ref: np.ndarray, meta: np.ndarray, start: np.ndarray,
-             order: np.ndarray) -> tuple[int, float]:
-    """Index of the nearest reference point among the 3 x 3 cells around (qx, qy) and its
-    squared distance (-1, inf when none)."""
+             order: np.ndarray, reach: int) -> tuple[int, float]:
+    """Index of the nearest reference point among the cells up to ``reach`` either side
+    of the one holding (qx, qy) and its squared distance (-1, inf when none)."""
     min_x, min_y, cell = meta[0], meta[1], meta[2]
     nx, ny = int(meta[3]), int(meta[4])
     fx = (qx - min_x) / cell
     fy = (qy - min_y) / cell
     best = -1
     best_d2 = np.inf
-    if fx < -1.0 or fy < -1.0 or fx >= nx + 1.0 or fy >= ny + 1.0:
+    if fx < -reach or fy < -reach or fx >= nx + reach or fy >= ny + reach:
         return best, best_d2
     cx = int(math.floor(fx))
     cy = int(math.floor(fy))
-    for ix in range(max(cx - 1, 0), min(cx + 2, nx)):
-        for iy in range(max(cy - 1, 0), min(cy + 2, ny)):
+    for ix in range(max(cx - reach, 0), min(cx + reach + 1, nx)):
+        for iy in range(max(cy - reach, 0), min(cy + reach + 1, ny)):
             c = ix * ny + iy
             for k in range(start[c], start[c + 1]):
                 j = order[k]
@@ -188,12 +196,13 @@ def _nearest(qx: float, qy: float, ref: np.ndarray, meta: np.ndarray, start: np.
 
 @njit(cache=True)
 def nearest_distances(points: np.ndarray, ref: np.ndarray, meta: np.ndarray, start: np.ndarray,
-                      order: np.ndarray) -> np.ndarray:
-    """Distance [m] from each point to its nearest reference point, searched in the 3 x 3
-    grid cells around it (inf when none is that close)."""
+                      order: np.ndarray, radius: float) -> np.ndarray:
+    """Distance [m] from each point to its nearest reference point, exact up to ``radius``
+    [m] (farther: a larger value or inf)."""
+    reach = _reach(meta, radius)
     out = np.empty(points.shape[0])
     for i in range(points.shape[0]):
-        _, d2 = _nearest(points[i, 0], points[i, 1], ref, meta, start, order)
+        _, d2 = _nearest(points[i, 0], points[i, 1], ref, meta, start, order, reach)
         out[i] = math.sqrt(d2)
     return out
 
@@ -233,12 +242,13 @@ def icp_solve(src: np.ndarray, ref: np.ndarray, nrm: np.ndarray, meta: np.ndarra
         matched = 0
         abs_sum = 0.0
         gate2 = gate * gate
+        reach = _reach(meta, gate)
         for i in range(src.shape[0]):
             px = c * src[i, 0] - s * src[i, 1]
             py = s * src[i, 0] + c * src[i, 1]
             qx = px + x[0]
             qy = py + x[1]
-            j, d2 = _nearest(qx, qy, ref, meta, start, order)
+            j, d2 = _nearest(qx, qy, ref, meta, start, order, reach)
             if j < 0 or d2 > gate2:
                 continue
             n0 = nrm[j, 0]

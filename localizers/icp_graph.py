@@ -37,7 +37,10 @@ class ICPGraphParams:
     """Parameters of `ICPGraphLocalizer` (SI units).
 
     Tracking: ``submap_scans``, ``keyframe_distance_m`` [m], ``keyframe_angle_rad`` [rad]
-    as in `ICPParams` (the other ICP settings keep their defaults). Graph: a node every
+    and ``normal_radius_m`` [m] as in `ICPParams` (the other ICP settings keep their
+    defaults). The 20-keyframe submap already averages the simulated LMS 200's per-beam
+    offsets, so the normal fits need less reach than `ICPParams`' 0.3 m; 0.15 m keeps the
+    Intel log at 0.015 m over all relations (0.3 m: 0.016, max 0.12 m instead of 0.10). Graph: a node every
     ``node_distance_m`` [m] or ``node_angle_rad`` [rad]; chain edges with standard
     deviations ``chain_sigma_m`` [m] and ``chain_sigma_rad`` [rad] per node step, loop edges
     ``loop_sigma_m``, ``loop_sigma_rad``, Cauchy scale ``loop_robust`` (Mahalanobis).
@@ -52,6 +55,7 @@ class ICPGraphParams:
     submap_scans: int = 20
     keyframe_distance_m: float = 0.1
     keyframe_angle_rad: float = 0.05
+    normal_radius_m: float = 0.15
     node_distance_m: float = 1.0
     node_angle_rad: float = 0.5
     chain_sigma_m: float = 0.02
@@ -78,7 +82,7 @@ class ICPGraphParams:
                          "loop_radius_m", "loop_gate_m", "loop_max_residual_m")
         require_range(self, "loop_min_matched", 0.0, 1.0)
         ICPParams(submap_scans=self.submap_scans, keyframe_distance_m=self.keyframe_distance_m,
-                  keyframe_angle_rad=self.keyframe_angle_rad)
+                  keyframe_angle_rad=self.keyframe_angle_rad, normal_radius_m=self.normal_radius_m)
 
 
 _TRACKING = {f.name for f in fields(ICPParams)}

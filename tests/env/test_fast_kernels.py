@@ -22,7 +22,6 @@ from corridor_env.lms200_model import (
 )
 from corridor_env.raycast import (
     _SWEEP_SEGMENTS_PER_BEAM,
-    _THREADED_RAYS,
     _cast_all,
     _sweep,
     _uniform_beams,
@@ -88,14 +87,13 @@ def test_sweep_matches_pymunk(x, y, theta):
             assert got == expected or abs(got - expected) <= 1e-9
 
 
-def test_batches_in_small_worlds_take_the_threaded_sweep_and_agree_with_single_scans():
+def test_batches_in_small_worlds_take_the_sweep_and_agree_with_single_scans():
     world = World(scenarios.load("cluttered").sample(np.random.default_rng(2)))
     laser = SimulatedLMS200()
     n_segments = world.segments.shape[0] + world._moving_pd.shape[0]
     assert n_segments <= _SWEEP_SEGMENTS_PER_BEAM * laser.config.n_beams  # sweep applies
     poses = sample_poses(world, np.random.default_rng(5), 12)
     n, b = len(poses), laser.config.n_beams
-    assert n * b >= _THREADED_RAYS  # the multi-threaded build of the sweep
     ranges, index = np.empty(n * b), np.empty(n * b, dtype=np.int64)
     cast_rays(poses[:, 0].copy(), poses[:, 1].copy(), np.cos(poses[:, 2]), np.sin(poses[:, 2]),
               laser.beam_cos, laser.beam_sin, False, laser.cast_range, world.grid,
@@ -187,3 +185,44 @@ def test_vector_robot_sees_what_the_single_env_sees(tmp_path):
             expected = np.where(np.isfinite(exact_k), np.floor(exact_k / 0.01 + 0.5) * 0.01,
                                 venv.laser.config.range_max).astype(np.float32)
             np.testing.assert_array_equal(vobs["scan"][k], expected)
+
+
+@given(st.floats(-50, 50), st.floats(-50, 50), st.floats(-math.pi, math.pi))
+def test_footprint_corners_are_the_pose_transform_of_the_box(x, y, theta):
+    from corridor_env.robot import RobotConfig, footprint
+
+    config = RobotConfig(length=0.7, width=0.4)
+    pose = Pose2D(x, y, theta)
+    half = np.array([[-0.35, -0.2], [0.35, -0.2], [0.35, 0.2], [-0.35, 0.2]])
+    corners = np.asarray(footprint(config, pose).exterior.coords)[:4]
+    np.testing.assert_array_equal(corners, pose.transform_points(half))
+
+
+@given(st.integers(0, 2**32 - 1), st.integers(1, 40))
+def test_sweep_equals_the_grid_walk_on_random_segment_soups(seed, n_segments):
+    # arbitrary segments, some of zero length, some through the sensor or along a beam
+    from corridor_env.raycast import SegmentGrid, to_point_direction
+
+    rng = np.random.default_rng(seed)
+    segs = rng.uniform(-5.0, 5.0, (n_segments, 4))
+    segs[0, 2:] = segs[0, :2]  # a point
+    poses = np.column_stack([rng.uniform(-6.0, 6.0, 6), rng.uniform(-6.0, 6.0, 6),
+                             rng.uniform(-math.pi, math.pi, 6)])
+    poses[1, :2] = segs[-1, :2]  # on an endpoint
+    poses[2, :2] = 0.5 * (segs[-1, :2] + segs[-1, 2:])  # on a segment
+    poses[3, 2] = math.atan2(segs[-1, 1] - poses[3, 1], segs[-1, 0] - poses[3, 0])  # at an end
+    grid = SegmentGrid(segs)
+    moving = to_point_direction(rng.uniform(-5.0, 5.0, (4, 4)))
+    laser = SimulatedLMS200()
+    n, b = len(poses), laser.config.n_beams
+    args = (poses[:, 0].copy(), poses[:, 1].copy(), np.cos(poses[:, 2]), np.sin(poses[:, 2]),
+            laser.beam_cos, laser.beam_sin)
+    grid_r, grid_i = np.empty(n * b), np.empty(n * b, dtype=np.int64)
+    _cast_all(*args, False, 20.0, grid.segments.shape[0], grid.x0, grid.y0, grid.cell, grid.nx,
+              grid.ny, grid.cell_start, grid.cell_items, grid.cell_segments, moving, grid_r,
+              grid_i)
+    a0, inv_inc = _uniform_beams(laser.beam_cos, laser.beam_sin)
+    sweep_r, sweep_i = np.empty(n * b), np.empty(n * b, dtype=np.int64)
+    _sweep(*args, a0, inv_inc, 20.0, grid.point_direction, moving, sweep_r, sweep_i)
+    np.testing.assert_array_equal(sweep_r, grid_r)
+    np.testing.assert_array_equal(sweep_i, grid_i)

@@ -102,17 +102,16 @@ def test_bad_segments_raise():
         SegmentGrid(np.array([[0, 0, 1.0, 1.0]]), cell=-1.0)
 
 
-def test_threaded_batch_equals_one_scan_at_a_time():
+def test_batch_equals_one_scan_at_a_time():
+    # university has more segments per beam than the sweep takes: the batch walks the grid
     from corridor_env.lms200_model import SimulatedLMS200
-    from corridor_env.raycast import _THREADED_RAYS
 
     world = World(scenarios.load("university").sample(np.random.default_rng(3)))
     laser = SimulatedLMS200()
     rng = np.random.default_rng(4)
-    points = random_free_points(world.layout.free_space, rng, _THREADED_RAYS // 181 + 2)
+    points = random_free_points(world.layout.free_space, rng, 24)
     poses = np.array([[x, y, rng.uniform(-math.pi, math.pi)] for x, y in points])
     n, b = len(poses), laser.geometry.n_beams
-    assert n * b >= _THREADED_RAYS  # takes the multi-threaded build
     ranges, index = np.empty(n * b), np.empty(n * b, dtype=np.int64)
     world.cast_beams(poses[:, 0].copy(), poses[:, 1].copy(), np.cos(poses[:, 2]),
                      np.sin(poses[:, 2]), laser.beam_cos, laser.beam_sin, False, 90.0, ranges,
