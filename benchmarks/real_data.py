@@ -44,11 +44,13 @@ DEFAULT_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / 
 """The Intel log folder, ``../shared/data/real/intel`` from the repository root."""
 
 ICP_VARIANTS = (
+    "icp:submap_scans=1,keyframe_distance_m=0.0,keyframe_angle_rad=0.0",
     "icp:submap_scans=20,keyframe_distance_m=0.1,keyframe_angle_rad=0.05",
     "icp:reference='map',keyframe_distance_m=0.1,keyframe_angle_rad=0.05,map_spacing_m=0.15",
 )
-"""The stronger ICP configurations replayed beside the registered localizers by default:
-scan-to-submap (the last 20 keyframes) and scan-to-map (a persistent point map)."""
+"""ICP configurations replayed beside the registered localizers by default: plain
+scan-to-scan (the practitioner's baseline), scan-to-submap (the last 20 keyframes) and
+scan-to-map (a persistent point map)."""
 
 QUICK_SCANS = 2500
 """Scans replayed with ``--quick``: the first ~8 minutes of the Intel log, 401 relations,
