@@ -56,7 +56,7 @@ __all__ = [
 
 MODES = ("replay", "closed_loop")
 QUICK_SCENARIOS = ("straight", "l_turn")
-QUICK_MAX_STEPS = 450
+QUICK_MAX_STEPS = 700
 """Enough for the L-turn's corner (about 17 m in) and some metres past it."""
 QUICK_SEEDS = 2
 THESIS_FIRST = ("split_merge", "ransac_ga", "wall_distance", "odometry", "icp")
