@@ -60,6 +60,31 @@ def _nearest(ox, oy, dx, dy, segs, lo, hi, best, best_i, ids, id_offset):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _slab(o, d, inv, g, lo, n, cell, t_in, t_out):
+    """``[t_in, t_out]`` clipped to the ray's stretch inside the grid's slab along one axis
+    (origin ``o``, direction ``d``, ``inv = 1/d``, origin ``g`` in cells, slab ``lo`` to
+    ``lo + n cell``); ``t_in > t_out`` when the ray misses the slab."""
+    if d != 0.0:
+        ta = (lo - o) * inv
+        tb = (lo + n * cell - o) * inv
+        return max(t_in, min(ta, tb)), min(t_out, max(ta, tb))
+    if not 0.0 <= g <= n:
+        return math.inf, -math.inf  # parallel to the slab and outside it
+    return t_in, t_out
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _dda_axis(o, d, inv, c, lo, cell):
+    """Amanatides-Woo set-up along one axis from cell ``c``: (step, t of the first cell
+    boundary, t between boundaries); (0, inf, inf) when the ray is parallel to the axis."""
+    if d > 0.0:
+        return 1, (lo + (c + 1) * cell - o) * inv, cell * inv
+    if d < 0.0:
+        return -1, (lo + c * cell - o) * inv, -cell * inv
+    return 0, math.inf, math.inf
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _cast_one(ox, oy, dx, dy, max_range, n_static, x0, y0, cell, nx, ny, cell_start,
               cell_items, cell_segs, moving):
     """Nearest hit (distance, segment index) of one unit ray; index -1 when none."""
@@ -75,51 +100,16 @@ def _cast_one(ox, oy, dx, dy, max_range, n_static, x0, y0, cell, nx, ny, cell_st
     t_out = best
     if not (0.0 <= gx < nx and 0.0 <= gy < ny):
         # origin outside the grid: start where the ray enters the grid box
-        t_in = 0.0
-        if dx != 0.0:
-            ta = (x0 - ox) * inv_x
-            tb = (x0 + nx * cell - ox) * inv_x
-            t_in = max(t_in, min(ta, tb))
-            t_out = min(t_out, max(ta, tb))
-        elif not 0.0 <= gx <= nx:
-            return best, best_i
-        if dy != 0.0:
-            ta = (y0 - oy) * inv_y
-            tb = (y0 + ny * cell - oy) * inv_y
-            t_in = max(t_in, min(ta, tb))
-            t_out = min(t_out, max(ta, tb))
-        elif not 0.0 <= gy <= ny:
-            return best, best_i
+        t_in, t_out = _slab(ox, dx, inv_x, gx, x0, nx, cell, 0.0, t_out)
+        t_in, t_out = _slab(oy, dy, inv_y, gy, y0, ny, cell, t_in, t_out)
         if t_in > t_out:
             return best, best_i
         gx = (ox + t_in * dx - x0) * inv_cell
         gy = (oy + t_in * dy - y0) * inv_cell
     cx = min(max(int(gx), 0), nx - 1)  # gx >= 0 here (up to round-off): int() floors
     cy = min(max(int(gy), 0), ny - 1)
-    if dx > 0.0:
-        step_x = 1
-        t_max_x = (x0 + (cx + 1) * cell - ox) * inv_x
-        t_delta_x = cell * inv_x
-    elif dx < 0.0:
-        step_x = -1
-        t_max_x = (x0 + cx * cell - ox) * inv_x
-        t_delta_x = -cell * inv_x
-    else:
-        step_x = 0
-        t_max_x = math.inf
-        t_delta_x = math.inf
-    if dy > 0.0:
-        step_y = 1
-        t_max_y = (y0 + (cy + 1) * cell - oy) * inv_y
-        t_delta_y = cell * inv_y
-    elif dy < 0.0:
-        step_y = -1
-        t_max_y = (y0 + cy * cell - oy) * inv_y
-        t_delta_y = -cell * inv_y
-    else:
-        step_y = 0
-        t_max_y = math.inf
-        t_delta_y = math.inf
+    step_x, t_max_x, t_delta_x = _dda_axis(ox, dx, inv_x, cx, x0, cell)
+    step_y, t_max_y, t_delta_y = _dda_axis(oy, dy, inv_y, cy, y0, cell)
     while True:
         c = cy * nx + cx
         best, best_i = _nearest(ox, oy, dx, dy, cell_segs, cell_start[c], cell_start[c + 1],

@@ -72,18 +72,32 @@ def _text_of(source: str | os.PathLike[str] | bytes) -> tuple[bytes, str]:
 # -- message blocks -------------------------------------------------------------------------
 
 
+@dataclass(frozen=True, eq=False)
 class _Block:
-    """Shared behaviour of columnar message blocks: length, subsets, time order."""
+    """Shared behaviour of columnar message blocks: length, subsets, time order, and the
+    columns every message ends with: ``stamp`` ipc time [s], ``host`` ipc host names,
+    ``logger_stamp`` [s] and ``line`` the 1-based file line."""
 
     stamp: NDArray[np.float64]
+    host: tuple[str, ...]
+    logger_stamp: NDArray[np.float64]
+    line: NDArray[np.int64]
 
     def __len__(self) -> int:
         return int(self.stamp.size)
 
+    @classmethod
+    def _empty(cls, **widths: int) -> Any:
+        """A block with no messages; ``widths``: the column count of each 2-D field."""
+        values: dict[str, Any] = {f.name: np.zeros((0, widths[f.name]) if f.name in widths else 0)
+                                  for f in fields(cls)}
+        values.update(host=(), line=np.zeros(0, dtype=np.int64))
+        return cls(**values)
+
     def take(self, index: Any) -> Any:
         """A block of the messages at ``index`` (an index array, slice or boolean mask)."""
         values: dict[str, Any] = {}
-        for f in fields(self):  # type: ignore[arg-type]
+        for f in fields(self):
             v = getattr(self, f.name)
             if isinstance(v, np.ndarray):
                 values[f.name] = v[index]
@@ -101,20 +115,14 @@ class _Block:
 
 @dataclass(frozen=True, eq=False)
 class LaserMessages(_Block):
-    """FLASER (or RLASER) messages as columns.
-
-    ``ranges`` (N, n_beams) [m] as written in the log (no-return codes kept);
-    ``laser_pose`` and ``odom_pose`` (N, 3) [m, m, rad]; ``stamp`` ipc time [s];
-    ``host`` ipc host names; ``logger_stamp`` [s]; ``line`` the 1-based file line.
+    """FLASER (or RLASER) messages as columns: the `_Block` columns and
+    ``ranges`` (N, n_beams) [m] as written in the log (no-return codes kept),
+    ``laser_pose`` and ``odom_pose`` (N, 3) [m, m, rad].
     """
 
     ranges: NDArray[np.float64]
     laser_pose: NDArray[np.float64]
     odom_pose: NDArray[np.float64]
-    stamp: NDArray[np.float64]
-    host: tuple[str, ...]
-    logger_stamp: NDArray[np.float64]
-    line: NDArray[np.int64]
 
     @property
     def n_beams(self) -> int:
@@ -124,32 +132,23 @@ class LaserMessages(_Block):
     @classmethod
     def empty(cls, n_beams: int = 180) -> LaserMessages:
         """A block with no messages."""
-        z = np.zeros((0, 3))
-        return cls(np.zeros((0, n_beams)), z, z.copy(), np.zeros(0), (), np.zeros(0),
-                   np.zeros(0, dtype=np.int64))
+        return cls._empty(ranges=n_beams, laser_pose=3, odom_pose=3)
 
 
 @dataclass(frozen=True, eq=False)
 class OdomMessages(_Block):
-    """ODOM messages as columns: ``pose`` (N, 3) [m, m, rad] in the odometry frame,
-    ``tv`` [m/s], ``rv`` [rad/s], ``accel`` [m/s^2], ``stamp`` ipc time [s], ``host``,
-    ``logger_stamp`` [s], ``line`` the 1-based file line."""
+    """ODOM messages as columns: the `_Block` columns and ``pose`` (N, 3) [m, m, rad] in
+    the odometry frame, ``tv`` [m/s], ``rv`` [rad/s], ``accel`` [m/s^2]."""
 
     pose: NDArray[np.float64]
     tv: NDArray[np.float64]
     rv: NDArray[np.float64]
     accel: NDArray[np.float64]
-    stamp: NDArray[np.float64]
-    host: tuple[str, ...]
-    logger_stamp: NDArray[np.float64]
-    line: NDArray[np.int64]
 
     @classmethod
     def empty(cls) -> OdomMessages:
         """A block with no messages."""
-        z = np.zeros(0)
-        return cls(np.zeros((0, 3)), z, z.copy(), z.copy(), z.copy(), (), z.copy(),
-                   np.zeros(0, dtype=np.int64))
+        return cls._empty(pose=3)
 
     def pose_at(self, stamps: NDArray[np.float64]) -> NDArray[np.float64]:
         """Odometry poses (M, 3) linearly interpolated at ``stamps`` [s] (heading
@@ -299,6 +298,20 @@ def _split_trailer(raw: bytes, name: str, source: str, line: int) -> tuple[bytes
     return head[1], parts[1].decode(errors="replace"), logger
 
 
+def _split_trailers(rows: list[tuple[int, bytes]], name: str, source: str
+                    ) -> tuple[list[bytes], dict[str, Any]]:
+    """Each ``(line, raw)`` row's body, and the block's ``host``, ``logger_stamp`` and
+    ``line`` columns (see `_Block`)."""
+    bodies, hosts, loggers = [], [], []
+    for line, raw in rows:
+        body, host, logger = _split_trailer(raw, name, source, line)
+        bodies.append(body)
+        hosts.append(host)
+        loggers.append(logger)
+    return bodies, {"host": tuple(hosts), "logger_stamp": np.array(loggers),
+                    "line": np.array([line for line, _ in rows], dtype=np.int64)}
+
+
 def _check_laser_line(raw: bytes, name: str, source: str, line: int) -> None:
     """Find what is wrong with one laser line (the slow path, only after a block failed)."""
     body, _, _ = _split_trailer(raw, name, source, line)
@@ -314,12 +327,7 @@ def _check_laser_line(raw: bytes, name: str, source: str, line: int) -> None:
 def _parse_laser(rows: list[tuple[int, bytes]], name: str, source: str) -> LaserMessages:
     if not rows:
         return LaserMessages.empty()
-    bodies, hosts, loggers = [], [], []
-    for line, raw in rows:
-        body, host, logger = _split_trailer(raw, name, source, line)
-        bodies.append(body)
-        hosts.append(host)
-        loggers.append(logger)
+    bodies, trailer = _split_trailers(rows, name, source)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error", DeprecationWarning)  # older numpy: partial reads warn
@@ -345,30 +353,24 @@ def _parse_laser(rows: list[tuple[int, bytes]], name: str, source: str) -> Laser
         laser_pose=table[:, k + 1 : k + 4].copy(),
         odom_pose=table[:, k + 4 : k + 7].copy(),
         stamp=table[:, k + 7].copy(),
-        host=tuple(hosts),
-        logger_stamp=np.array(loggers),
-        line=np.array([line for line, _ in rows], dtype=np.int64),
+        **trailer,
     ).sorted()
 
 
 def _parse_odom(rows: list[tuple[int, bytes]], source: str) -> OdomMessages:
     if not rows:
         return OdomMessages.empty()
+    bodies, trailer = _split_trailers(rows, "ODOM", source)
     table = np.empty((len(rows), 7))
-    hosts, loggers = [], []
-    for j, (line, raw) in enumerate(rows):
-        body, host, logger = _split_trailer(raw, "ODOM", source, line)
+    for j, ((line, _), body) in enumerate(zip(rows, bodies, strict=True)):
         tokens = body.split()
         if len(tokens) != 7:
             raise _bad(source, line, f"ODOM needs 7 values (x y theta tv rv accel ipc_timestamp) "
                                      f"before the host, got {len(tokens)}")
         table[j] = _floats(tokens, source, line, "ODOM value")
-        hosts.append(host)
-        loggers.append(logger)
     return OdomMessages(
         pose=table[:, 0:3].copy(), tv=table[:, 3].copy(), rv=table[:, 4].copy(),
-        accel=table[:, 5].copy(), stamp=table[:, 6].copy(), host=tuple(hosts),
-        logger_stamp=np.array(loggers), line=np.array([line for line, _ in rows], dtype=np.int64),
+        accel=table[:, 5].copy(), stamp=table[:, 6].copy(), **trailer,
     ).sorted()
 
 

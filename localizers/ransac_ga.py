@@ -19,43 +19,25 @@ __all__ = ["RansacGALocalizer", "RansacGAParams"]
 
 
 @dataclass(frozen=True)
-class RansacGAParams(LineMatchingParams):
-    """Method 2 settings: the D&A and gating fields of `LineMatchingParams` (here with
-    ``length_tolerance`` 1.0 m, the thesis's value in its D&A experiment: a RANSAC line's
-    extent varies more between scans than a split & merge segment's), the RANSAC
-    fields of `localizers.features.ransac.RansacParams` (``threshold`` [m] 0.05 and
-    ``min_points`` 20 as in the thesis, ``min_density`` [points/m], ``max_tries``,
-    ``min_remaining``, ``outlier_radius`` [m], ``outlier_neighbours``, ``max_gap`` [m],
-    ``refit``), the GA
-    fields of `localizers.genetic.GAParams` (``population``, ``max_generations``, ``elite``,
-    ``crossover_rate``, ``mutation_rate``, ``init_spread``, ``mutation_scale``, ``shrink``,
-    ``tolerance``, ``stall_generations``) and ``seed``: the seed of the localizer's own
-    Generator, renewed at every reset, so the same seed gives the same estimates."""
+class RansacGAParams(GAParams, RansacParams, LineMatchingParams):
+    """Method 2 settings, one flat set of keywords: the D&A and gating fields of
+    `LineMatchingParams`, the RANSAC fields of `localizers.features.ransac.RansacParams`
+    (``threshold`` 0.05 m and ``min_points`` 20 as in the thesis), the GA fields of
+    `localizers.genetic.GAParams` (the fields keep that order: dataclass fields are
+    collected from the last base first), and ``seed``: the seed of the localizer's own
+    Generator, renewed at every reset, so the same seed gives the same estimates.
+
+    Defaults that differ from the bases': ``length_tolerance`` [m] 1.0, the thesis's value
+    in its D&A experiment (a RANSAC line's extent varies more between scans than a split &
+    merge segment's), and ``max_gap`` [m] 2.0. The RANSAC and GA parts are validated, with
+    their own messages, as the ``ransac`` and ``ga`` attributes."""
 
     length_tolerance: float = 1.0
-    threshold: float = 0.05
-    min_points: int = 20
-    min_density: float = 2.0
-    max_tries: int = 100
-    min_remaining: int = 0
-    outlier_radius: float = 0.3
-    outlier_neighbours: int = 1
     max_gap: float = 2.0
-    refit: bool = True
-    population: int = 32
-    max_generations: int = 80
-    elite: int = 2
-    crossover_rate: float = 0.8
-    mutation_rate: float = 0.5
-    init_spread: tuple[float, float] = (0.05, 0.10)
-    mutation_scale: float = 0.3
-    shrink: float = 0.85
-    tolerance: float = 1e-13
-    stall_generations: int = 10
     seed: int = 0
 
     def __post_init__(self) -> None:
-        super().__post_init__()
+        LineMatchingParams.__post_init__(self)  # not super() (GAParams'): ga/ransac check below
         object.__setattr__(self, "ransac", subset_params(RansacParams, self))
         object.__setattr__(self, "ga", subset_params(GAParams, self))
         require_range(self, "seed", 0, 2**63 - 1)

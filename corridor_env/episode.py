@@ -1,0 +1,242 @@
+"""An episode's record: the per-step `Trace`, the scored `EpisodeResult` and its files.
+
+`EpisodeResult.from_trace` scores a trace (success, time to goal, path length,
+collisions, clearance, localization error, median time per stage). The result saves as
+JSON, as a CARMEN log (odometry and laser, the estimate as the laser pose) and as TUM
+trajectory files (``timestamp x y z qx qy qz qw``, readable by evo); every writer
+refuses to overwrite an existing file.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from corridor_env.geometry import Pose2D, Scan
+
+if TYPE_CHECKING:
+    from corridor_env.loop import LoopConfig
+
+__all__ = ["STAGES", "Trace", "EpisodeResult", "new_path"]
+
+STAGES = ("localize", "plan", "control", "step")
+"""The closed loop's stages, in the column order of `Trace.stage_time`."""
+
+_DTYPES = {"time": np.float64, "localizer_ok": bool, "command": np.float64, "stuck": bool,
+           "wheels": np.float64, "collision": bool, "stage_time": np.float64}
+"""`Trace.from_rows` dtypes of the columns that need one (the others: as numpy infers)."""
+
+
+@dataclass(frozen=True, eq=False)
+class Trace:
+    """Per-step record of an episode; row ``k`` is the state after ``k`` env steps.
+
+    ``time`` (N,) [s] sim time; ``true_pose``, ``estimate``, ``odometry`` (N, 3)
+    [m, m, rad]; ``localizer_ok`` (N,); ``ranges`` (N, beams) [m] (REP-117);
+    ``command`` (N, 2) [m/s] the planner's world velocity, ``stuck`` (N,) its stuck flag
+    and ``wheels`` (N, 2) [m/s] the commanded left/right speeds of the step that led to
+    row k (zeros in row 0); ``collision`` (N,); ``clearance`` (N,) [m] from the robot's
+    footprint to the nearest wall or mover; ``stage_time`` (N, 4) [s] wall time of
+    localize, plan, control and env.step of that step (zeros in row 0).
+    """
+
+    time: NDArray[np.float64]
+    true_pose: NDArray[np.float64]
+    estimate: NDArray[np.float64]
+    odometry: NDArray[np.float64]
+    localizer_ok: NDArray[np.bool_]
+    ranges: NDArray[np.float64]
+    command: NDArray[np.float64]
+    stuck: NDArray[np.bool_]
+    wheels: NDArray[np.float64]
+    collision: NDArray[np.bool_]
+    clearance: NDArray[np.float64]
+    stage_time: NDArray[np.float64]
+    scan_geometry: tuple[float, float, float, float]  # angle_min, increment, range_min, range_max
+
+    @classmethod
+    def from_rows(cls, rows: Sequence[tuple], scan: Scan) -> Trace:
+        """A trace from per-step rows holding the array fields in declaration order
+        (time ... stage_time); ``scan`` gives the scan geometry."""
+        columns = zip(*rows, strict=True)
+        arrays = {name: np.array(col, dtype=_DTYPES.get(name))
+                  for name, col in zip(_array_fields(), columns, strict=True)}
+        return cls(**arrays, scan_geometry=(scan.angle_min, scan.angle_increment,
+                                            scan.range_min, scan.range_max))
+
+    def scan(self, k: int) -> Scan:
+        """The scan of row ``k``."""
+        amin, inc, rmin, rmax = self.scan_geometry
+        return Scan(ranges=self.ranges[k], angle_min=amin, angle_increment=inc, range_min=rmin,
+                    range_max=rmax, stamp=float(self.time[k]))
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready lists; non-finite ranges (REP-117 codes) become ``null``."""
+        out: dict[str, Any] = {name: np.asarray(getattr(self, name)).tolist()
+                               for name in _array_fields() if name != "ranges"}
+        out["ranges"] = np.where(np.isfinite(self.ranges), self.ranges, None).tolist()
+        out["scan_geometry"] = list(self.scan_geometry)
+        return out
+
+
+def _array_fields() -> tuple[str, ...]:
+    """The names of `Trace`'s per-step arrays, in declaration order."""
+    return tuple(f.name for f in fields(Trace) if f.name != "scan_geometry")
+
+
+@dataclass(frozen=True, eq=False)
+class EpisodeResult:
+    """Outcome of one closed-loop episode.
+
+    ``success``: the true final position is within ``success_radius`` of the goal and
+    nothing was hit. ``outcome``: ``"reached"``, ``"stuck"``, ``"collision"`` or
+    ``"time limit"``. ``time_to_goal_s`` [s] (None unless reached), ``path_length_m``
+    [m] travelled (true), ``collisions``: steps in contact, ``min_clearance_m`` [m],
+    ``loc_error_rmse_m`` / ``loc_error_max_m`` / ``loc_error_final_m`` [m] position
+    error of the estimate, ``heading_error_rmse_rad``, ``stage_time_s`` median wall time
+    per stage [s], ``planner_step_p99_s``. ``start`` / ``goal`` in the world frame;
+    ``laser_mount`` the scanner's pose on the robot (the frame of the trace's ranges).
+    """
+
+    config: LoopConfig
+    success: bool
+    outcome: str
+    stuck: bool
+    stuck_reason: str
+    steps: int
+    sim_time_s: float
+    time_to_goal_s: float | None
+    path_length_m: float
+    collisions: int
+    min_clearance_m: float
+    final_distance_m: float
+    loc_error_rmse_m: float
+    loc_error_max_m: float
+    loc_error_final_m: float
+    heading_error_rmse_rad: float
+    localizer_ok_share: float
+    stage_time_s: dict[str, float]
+    planner_step_p99_s: float
+    start: tuple[float, float, float]
+    goal: tuple[float, float]
+    laser_mount: tuple[float, float, float]
+    trace: Trace
+
+    @classmethod
+    def from_trace(cls, config: LoopConfig, tr: Trace, *, outcome: str, stuck_reason: str,
+                   reached_at: float | None, start: Pose2D, goal: tuple[float, float],
+                   success_radius: float, laser_mount: tuple[float, float, float]
+                   ) -> EpisodeResult:
+        """Score a finished episode's trace. ``reached_at`` [s]: the sim time the goal was
+        reached (None if it was not); ``success_radius`` [m]: see the class docstring."""
+        xy = tr.true_pose[:, :2]
+        error = np.hypot(*(tr.estimate[:, :2] - xy).T)
+        heading = np.abs(np.angle(np.exp(1j * (tr.estimate[:, 2] - tr.true_pose[:, 2]))))
+        final_distance = float(math.hypot(goal[0] - xy[-1, 0], goal[1] - xy[-1, 1]))
+        collisions = int(tr.collision.sum())
+        stages = tr.stage_time[1:] if len(tr.time) > 1 else np.zeros((1, len(STAGES)))
+        return cls(
+            config=config,
+            success=bool(final_distance <= success_radius and collisions == 0),
+            outcome=outcome,
+            stuck=outcome == "stuck",
+            stuck_reason=stuck_reason,
+            steps=len(tr.time) - 1,
+            sim_time_s=float(tr.time[-1] - tr.time[0]),
+            time_to_goal_s=None if reached_at is None else float(reached_at - tr.time[0]),
+            path_length_m=float(np.hypot(*np.diff(xy, axis=0).T).sum()),
+            collisions=collisions,
+            min_clearance_m=float(tr.clearance.min()),
+            final_distance_m=final_distance,
+            loc_error_rmse_m=float(np.sqrt(np.mean(error**2))),
+            loc_error_max_m=float(error.max()),
+            loc_error_final_m=float(error[-1]),
+            heading_error_rmse_rad=float(np.sqrt(np.mean(heading**2))),
+            localizer_ok_share=float(tr.localizer_ok.mean()),
+            stage_time_s={s: float(np.median(stages[:, k])) for k, s in enumerate(STAGES)},
+            planner_step_p99_s=float(np.percentile(stages[:, 1], 99)),
+            start=(start.x, start.y, start.theta),
+            goal=goal,
+            laser_mount=laser_mount,
+            trace=tr,
+        )
+
+    def summary(self) -> dict[str, Any]:
+        """Every figure except the trace, JSON-ready."""
+        out = {k: v for k, v in self.__dict__.items() if k not in ("trace", "config")}
+        out["config"] = json.loads(json.dumps(asdict(self.config), default=str))
+        return out
+
+    def save_json(self, path: str | os.PathLike[str], with_trace: bool = True) -> Path:
+        """Write the summary (and the trace) as JSON; refuses to overwrite an existing file."""
+        data = self.summary()
+        if with_trace:
+            data["trace"] = self.trace.as_dict()
+        return _write_new(path, json.dumps(data, indent=1, allow_nan=False) + "\n")
+
+    def save_tum(self, path: str | os.PathLike[str], which: str = "estimate") -> Path:
+        """A TUM trajectory file (``timestamp x y z qx qy qz qw`` per line) of the
+        ``"estimate"``, ``"true"`` pose or ``"odometry"``; readable by ``evo_ape tum``."""
+        poses = {"estimate": self.trace.estimate, "true": self.trace.true_pose,
+                 "odometry": self.trace.odometry}.get(which)
+        if poses is None:
+            raise ValueError(f"save_tum which must be 'estimate', 'true' or 'odometry', got {which!r}")
+        lines = [
+            f"{t:.6f} {x:.6f} {y:.6f} 0.000000 0.000000 0.000000 {math.sin(th / 2):.9f} "
+            f"{math.cos(th / 2):.9f}"
+            for t, (x, y, th) in zip(self.trace.time, poses, strict=True)
+        ]
+        return _write_new(path, "\n".join(lines) + "\n")
+
+    def save_carmen(self, path: str | os.PathLike[str]) -> Path:
+        """A CARMEN log: an ODOM and a FLASER line per step (the odometry pose as the
+        odometry fields, the localizer's estimate as the laser pose)."""
+        from hardware.logs import CarmenWriter  # lazy: corridor_env never imports hardware
+
+        tr = self.trace
+        with CarmenWriter(path, host="corridor_env", start_stamp=float(tr.time[0])) as writer:
+            writer.write_comment(
+                f"corridor_env.loop scenario={self.config.scenario} localizer="
+                f"{self.config.localizer} planner={self.config.planner} seed={self.config.seed}"
+            )
+            for k in range(len(tr.time)):
+                odom = Pose2D.from_array(tr.odometry[k])
+                writer.write_odom(odom, float(tr.time[k]))
+                writer.write_laser(tr.scan(k), odom, laser_pose=Pose2D.from_array(tr.estimate[k]))
+        return Path(path)
+
+    def save_all(self, folder: str | os.PathLike[str], stem: str = "episode") -> list[Path]:
+        """JSON, CARMEN log and TUM files (estimate, truth) into ``folder``."""
+        out = Path(folder)
+        out.mkdir(parents=True, exist_ok=True)
+        return [
+            self.save_json(out / f"{stem}.json"),
+            self.save_carmen(out / f"{stem}.clf"),
+            self.save_tum(out / f"{stem}_estimate.tum", "estimate"),
+            self.save_tum(out / f"{stem}_true.tum", "true"),
+        ]
+
+
+def new_path(path: str | os.PathLike[str]) -> Path:
+    """``path`` as a Path; ValueError if a file is already there (nothing is overwritten)."""
+    p = Path(path)
+    if p.exists():
+        raise ValueError(f"{p} exists; refusing to overwrite it")
+    return p
+
+
+def _write_new(path: str | os.PathLike[str], text: str) -> Path:
+    """Write ``text`` to the new file ``path`` (via a ``.part`` file, then renamed)."""
+    p = new_path(path)
+    tmp = p.with_name(p.name + ".part")
+    tmp.write_text(text)
+    os.replace(tmp, p)
+    return p
