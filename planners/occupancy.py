@@ -1,12 +1,19 @@
 """A log-odds occupancy grid built from laser scans, optionally seeded with a known map.
 
 Each valid return within ``max_range`` marks its end cell occupied and the cells its beam
-crossed free; a beam with no return (or a farther one) clears the cells along it up to
-``max_range`` (clipped to the grid). Far returns are left out because a small heading
-error of the pose moves them most.
-So obstacles that move away are forgotten after a few scans. Cells of a known map
-(wall segments) stay occupied. Unseen cells count as free (optimistic planning).
-The ray traversal is a numba kernel: it runs once per scan over every beam.
+crossed free *now* (log-odds at most the miss value, whatever they held), so the cells a
+walking person left are freed by the first beam that sees through them; a beam with no
+return (or a farther one) clears the cells along it up to ``max_range`` (clipped to the
+grid). Far returns are left out because a small heading error of the pose moves them most.
+A hit on a cell that had been seen free at least twice, with no unseen neighbour and no
+occupied neighbour other than moving ones, is something that moved in (a wall cell that a
+grazing beam cleared has unseen cells behind it; a walking person's next cell has seen-free
+or moving neighbours; log-odds are exactly 0 only where no beam ever came): the grid remembers the
+scan that flagged it, and `OccupancyGrid.moving` gives the occupied cells flagged within
+the last ``moving_memory`` scans (the people, where they are now). Cells of a known
+map (wall segments) are a static layer that stays occupied. Unseen cells count as free
+(optimistic planning). The ray traversal is a numba kernel: it runs once per scan over
+every beam.
 """
 
 from __future__ import annotations
@@ -22,36 +29,69 @@ from corridor_env.geometry import Pose2D, Scan
 __all__ = ["OccupancyGrid", "as_segments"]
 
 _HIT, _MISS, _LOW, _HIGH = 0.9, -0.4, -2.0, 3.5  # log-odds update and clamp
+_SEEN_FREE = 2.0 * _MISS  # a cell at or below this log-odds was seen free at least twice
 
 
 @njit(cache=True)
-def _insert_rays(logodds, origin_x, origin_y, resolution, x, y, theta, ranges, cos_a, sin_a,
-                 range_min, range_max, max_range):
+def _moved_in(logodds, flagged_at, recent, row, col):
+    """Whether a hit on (row, col) is something that moved in: the cell was seen free, no
+    neighbour is unseen (a wall or box has unseen cells behind or inside it; a person walks
+    into space seen free all round), and every occupied neighbour is itself moving."""
+    if logodds[row, col] > _SEEN_FREE:
+        return False
+    ny, nx = logodds.shape
+    for r in range(max(0, row - 1), min(ny, row + 2)):
+        for c in range(max(0, col - 1), min(nx, col + 2)):
+            value = logodds[r, c]
+            if value == 0.0 or (value > 0.0 and flagged_at[r, c] <= recent):
+                return False
+    return True
+
+
+@njit(cache=True)
+def _insert_rays(logodds, flagged_at, scan_index, memory, origin_x, origin_y, resolution, x, y, theta,
+                 ranges, cos_a, sin_a, range_min, range_max, max_range):
+    """One scan into the grid in three passes over the beams: flag the hit cells where
+    something moved in (`_moved_in`), clear the cells the beams crossed (they are free
+    now, whatever they held), then mark the hit cells occupied (a hit wins over a grazing
+    beam of the same scan)."""
     ny, nx = logodds.shape
     c, s = math.cos(theta), math.sin(theta)
     step = 0.5 * resolution
-    for i in range(ranges.shape[0]):
-        r = ranges[i]
-        valid = r >= range_min and r <= range_max
-        if not valid and not r > range_max:  # nan and too-close readings say nothing
-            continue
-        hit = valid and r <= max_range
-        length = r if hit else min(range_max, max_range)
-        dx, dy = c * cos_a[i] - s * sin_a[i], s * cos_a[i] + c * sin_a[i]
-        end_col = int(math.floor((x + length * dx - origin_x) / resolution))
-        end_row = int(math.floor((y + length * dy - origin_y) / resolution))
-        last = -1
-        for k in range(int(length / step)):
-            col = int(math.floor((x + k * step * dx - origin_x) / resolution))
-            row = int(math.floor((y + k * step * dy - origin_y) / resolution))
-            if col < 0 or row < 0 or col >= nx or row >= ny:
-                break
-            if (col == end_col and row == end_row) or row * nx + col == last:
+    n = ranges.shape[0]
+    end_row = np.full(n, -1, dtype=np.int64)
+    end_col = np.full(n, -1, dtype=np.int64)
+    for stage in range(3):
+        for i in range(n):
+            r = ranges[i]
+            valid = r >= range_min and r <= range_max
+            if not valid and not r > range_max:  # nan and too-close readings say nothing
                 continue
-            last = row * nx + col
-            logodds[row, col] = max(_LOW, logodds[row, col] + _MISS)
-        if hit and 0 <= end_col < nx and 0 <= end_row < ny:
-            logodds[end_row, end_col] = min(_HIGH, logodds[end_row, end_col] + _HIT)
+            hit = valid and r <= max_range
+            dx, dy = c * cos_a[i] - s * sin_a[i], s * cos_a[i] + c * sin_a[i]
+            if stage == 0:
+                if hit:
+                    col = int(math.floor((x + r * dx - origin_x) / resolution))
+                    row = int(math.floor((y + r * dy - origin_y) / resolution))
+                    if 0 <= col < nx and 0 <= row < ny:
+                        end_row[i], end_col[i] = row, col
+                        if _moved_in(logodds, flagged_at, scan_index - memory, row, col):
+                            flagged_at[row, col] = scan_index
+            elif stage == 1:
+                length = r if hit else min(range_max, max_range)
+                last = -1
+                for k in range(int(length / step)):
+                    col = int(math.floor((x + k * step * dx - origin_x) / resolution))
+                    row = int(math.floor((y + k * step * dy - origin_y) / resolution))
+                    if col < 0 or row < 0 or col >= nx or row >= ny:
+                        break
+                    if (col == end_col[i] and row == end_row[i]) or row * nx + col == last:
+                        continue
+                    last = row * nx + col
+                    logodds[row, col] = max(_LOW, min(logodds[row, col] + _MISS, _MISS))
+            elif end_row[i] >= 0:
+                row, col = end_row[i], end_col[i]
+                logodds[row, col] = min(_HIGH, max(logodds[row, col], 0.0) + _HIT)
 
 
 def as_segments(walls: ArrayLike, name: str = "walls") -> NDArray[np.float64]:
@@ -68,9 +108,11 @@ def as_segments(walls: ArrayLike, name: str = "walls") -> NDArray[np.float64]:
 
 class OccupancyGrid:
     """A square-cell grid over ``extent = (xmin, ymin, xmax, ymax)`` [m] with cells of
-    ``resolution`` [m]; row index follows y, column index follows x."""
+    ``resolution`` [m]; row index follows y, column index follows x. ``moving_memory``
+    [scans]: how long a cell flagged as moved-in counts as moving."""
 
-    def __init__(self, extent: tuple[float, float, float, float], resolution: float) -> None:
+    def __init__(self, extent: tuple[float, float, float, float], resolution: float,
+                 moving_memory: int = 10) -> None:
         xmin, ymin, xmax, ymax = (float(v) for v in extent)
         if not (resolution > 0 and xmax > xmin and ymax > ymin):
             raise ValueError(f"an occupancy grid needs xmax > xmin, ymax > ymin and a positive "
@@ -80,6 +122,9 @@ class OccupancyGrid:
         shape = (math.ceil((ymax - ymin) / resolution), math.ceil((xmax - xmin) / resolution))
         self.logodds = np.zeros(shape)
         self.static = np.zeros(shape, dtype=bool)
+        self.flagged_at = np.full(shape, -(2**62), dtype=np.int64)  # scan that saw it move in
+        self.scans = 0  # scans inserted so far
+        self.moving_memory = int(moving_memory)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -114,14 +159,24 @@ class OccupancyGrid:
         """Update the grid with ``scan`` taken from world pose ``sensor``; ``cos_a``/``sin_a``
         are the cosines/sines of the scan's beam angles; returns beyond ``max_range`` [m]
         only clear."""
-        _insert_rays(self.logodds, self.origin[0], self.origin[1], self.resolution,
-                     sensor.x, sensor.y, sensor.theta, scan.ranges, cos_a, sin_a,
+        self.scans += 1
+        _insert_rays(self.logodds, self.flagged_at, self.scans, self.moving_memory,
+                     self.origin[0], self.origin[1],
+                     self.resolution, sensor.x, sensor.y, sensor.theta, scan.ranges, cos_a, sin_a,
                      scan.range_min, scan.range_max, float(max_range))
 
     def forget_scans(self) -> None:
         """Drop everything learnt from scans (the known walls stay)."""
         self.logodds[:] = 0.0
+        self.flagged_at[:] = -(2**62)
 
     def occupied(self) -> NDArray[np.bool_]:
         """Cells believed occupied (seen as hits more than as misses, or a known wall)."""
         return self.static | (self.logodds > 0.0)
+
+    def moving(self, window: tuple[slice, slice] = (slice(None), slice(None))
+               ) -> NDArray[np.bool_]:
+        """Occupied cells where something moved in within the last ``moving_memory`` scans
+        (in the ``window`` (rows, columns) of the grid)."""
+        recent = self.flagged_at[window] > self.scans - self.moving_memory
+        return (self.logodds[window] > 0.0) & recent

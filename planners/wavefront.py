@@ -1,15 +1,24 @@
 """A planner without local minima: a wavefront navigation function on an occupancy grid.
 
-The robot's scans (and, when the caller gives one, the scenario's wall segments) build an
-occupancy grid (`planners.occupancy`). Cells closer than ``robot_radius`` to an occupied
-cell are impassable; cells within ``clearance`` cost more, so paths keep off the walls.
-A Dijkstra wavefront from the goal over the 8-connected free cells gives every cell its
-cost-to-go: a navigation function whose only minimum is the goal, so following it
-downhill cannot get trapped the way the potential field does in a dead end. The path is
-the steepest descent from the robot's cell; the command steers toward the path point
-``lookahead`` ahead (pure pursuit). Unseen cells count as free, so the plan is
-optimistic and is recomputed as the scans reveal more. The wavefront and the descent are
-the project's own numba kernels (Dijkstra with an indexed binary heap over the grid).
+The robot's scans (and, when the caller gives one, the scenario's wall segments as a static
+layer) build an occupancy grid (`planners.occupancy`) whose scan layer is short-lived where
+it matters: what the latest beams see through is free now, so a walking person is an
+obstacle where it is, not along its trail, and cells where something moved in are flagged
+as moving. Cells closer than ``robot_radius`` to an occupied cell (``robot_radius +
+moving_margin`` to a moving one) are impassable; cells within ``clearance`` of an obstacle
+(``moving_clearance`` of a moving one) cost more, so paths keep off walls and step out of
+people's way early. A wavefront from the goal over the 8-connected free cells gives the
+cells' cost-to-go: a navigation function whose only minimum is the goal, so following it
+downhill cannot get trapped the way the potential field does in a dead end. The search is
+an A* toward the robot's cell that stops just past it, so a far goal on a large map does
+not expand the whole grid. It is recomputed every ``replan_every`` calls, and at once when
+something moving is near, a scan return lies on the path ahead or the robot's cell is
+unreachable. The path is the steepest descent from the robot's cell; the command steers
+toward the farthest path point within ``lookahead`` whose straight segment cuts no corner,
+at a speed the clearance and a governor on the scan returns ahead (stop and yield) limit.
+Unseen cells count as free, so the plan is optimistic and is recomputed as the scans reveal
+more. The search and the descent are the project's own numba kernels (an indexed binary
+heap over the grid).
 """
 
 from __future__ import annotations
@@ -30,7 +39,10 @@ from planners.scan_points import ScanProjector
 
 __all__ = ["WavefrontParams", "WavefrontPlanner", "navigation_function", "descend"]
 
-_SLACK_M = 3.0  # [m] the wavefront runs this far (in free-cell cost) past the robot's cell
+_SLACK_M = 1.0  # [m] the A* runs this far (in free-cell cost) past the robot's cell
+_TIE_BREAK = 1.001  # A* heuristic weight: among the many equal-cost octile paths, go deep
+# first instead of expanding the whole parallelogram between goal and robot (costs <= 0.1 %)
+_MOVING_WATCH_M = 5.0  # [m] something moving this near the robot makes every call replan
 _DR = np.array([-1, -1, -1, 0, 0, 1, 1, 1])
 _DC = np.array([-1, 0, 1, -1, 1, -1, 0, 1])
 
@@ -78,24 +90,28 @@ def navigation_function(cost, blocked, goal_row, goal_col, stop_row=-1, stop_col
     (no corner cutting); a step costs its length times the mean cost of its two cells.
     Unreachable cells are ``inf``.
 
-    With a stop cell (the robot's), the wavefront ends once every cell up to the stop
-    cell's cost plus ``slack`` is final: the descent from there only visits cheaper cells,
-    so it is the same, and far-away parts of the grid are not expanded. Dijkstra with an
-    indexed binary heap (decrease-key), one entry per cell."""
+    With a stop cell (the robot's), the search is an A* from the goal toward it (keys
+    cost-to-go plus the octile distance to the stop cell, a lower bound since no cell
+    costs less than 1, weighted by ``_TIE_BREAK``) and ends once every key up to the stop
+    cell's cost plus ``slack`` is final: the cells the descent from there visits hold their
+    cost-to-go (exact to 0.1 %), and the rest of the grid is not expanded. Dijkstra/A* with an indexed binary heap
+    (decrease-key), one entry per cell."""
     ny, nx = cost.shape
     dist = np.full(ny * nx, np.inf)
+    keys = np.full(ny * nx, np.inf)
     heap = np.empty(ny * nx, dtype=np.int64)
     where = np.full(ny * nx, -1, dtype=np.int64)  # heap slot, -1 never queued, -2 settled
     flat_cost, flat_blocked = cost.ravel(), blocked.ravel()
     goal = goal_row * nx + goal_col
     dist[goal] = 0.0
+    keys[goal] = _octile(goal_row, goal_col, stop_row, stop_col)
     heap[0], where[goal], n = goal, 0, 1
     stop = stop_row * nx + stop_col if stop_row >= 0 else -1
     bound = np.inf
     while n > 0:
-        index, n = _pop_min(dist, heap, where, n)
+        index, n = _pop_min(keys, heap, where, n)
         d = dist[index]
-        if d > bound:
+        if keys[index] > bound:
             break
         if index == stop:
             bound = d + slack
@@ -113,11 +129,21 @@ def navigation_function(cost, blocked, goal_row, goal_col, stop_row=-1, stop_col
             nd = d + (math.sqrt(2.0) if diagonal else 1.0) * 0.5 * (flat_cost[index] + flat_cost[j])
             if nd < dist[j]:
                 dist[j] = nd
+                keys[j] = nd + _octile(r, c, stop_row, stop_col)
                 if where[j] == -1:
                     heap[n], where[j] = j, n
                     n += 1
-                _sift_up(dist, heap, where, where[j])
+                _sift_up(keys, heap, where, where[j])
     return dist.reshape(ny, nx)
+
+
+@njit(cache=True)
+def _octile(row, col, stop_row, stop_col):
+    """Octile distance [cells] to the stop cell; 0 without one (plain Dijkstra)."""
+    if stop_row < 0:
+        return 0.0
+    dr, dc = abs(row - stop_row), abs(col - stop_col)
+    return _TIE_BREAK * (max(dr, dc) + (math.sqrt(2.0) - 1.0) * min(dr, dc))
 
 
 @njit(cache=True)
@@ -143,12 +169,17 @@ def descend(dist, row, col):
         row, col = best_r, best_c
 
 
+def _band(distance: np.ndarray, width: float) -> np.ndarray:
+    """1 at an obstacle, falling linearly to 0 at ``width`` [m] from it."""
+    return np.clip((width - distance) / max(width, 1e-9), 0.0, 1.0)
+
+
 @dataclass(frozen=True)
 class WavefrontParams(PlannerParams):
     """Wavefront planner parameters (SI units).
 
-    ``resolution`` [m]: grid cell size; cells nearer than ``robot_radius`` [m] to an
-    obstacle are impassable. ``max_range`` [m]: returns farther than this only clear
+    ``resolution`` [m]: grid cell size; cells nearer than ``robot_radius + safety_margin``
+    [m] to an obstacle are impassable. ``max_range`` [m]: returns farther than this only clear
     cells. ``clearance`` [m] and ``clearance_weight``: within ``clearance`` of an
     obstacle a cell costs up to ``1 + clearance_weight`` times a free one, and the
     commanded speed falls linearly from ``max_speed`` at ``clearance`` to
@@ -159,6 +190,15 @@ class WavefrontParams(PlannerParams):
     grid from the scans. ``replan_every`` [plan calls]: how often the wavefront is
     recomputed (also whenever the robot's cell is unreachable). ``progress_window``,
     ``min_progress``, ``max_reversals``: the `ProgressMonitor` tests.
+
+    Moving obstacles (people: occupied cells seen free before, flagged within the last
+    ``moving_memory`` [scans]) are impassable within ``robot_radius + moving_margin`` [m]
+    and cost up to ``1 + moving_weight`` times more within ``moving_clearance`` [m], so the
+    path steps out of their way early. Speed governor: a scan return ahead of the robot
+    (within ``robot_radius`` of its heading line) closer than ``robot_radius +
+    slow_distance`` [m] slows the robot linearly, down to a stop at ``robot_radius +
+    stop_distance`` [m] (it still turns toward the path, so it yields and goes on).
+    The heading line is the commanded direction.
     """
 
     resolution: float = 0.1
@@ -175,13 +215,27 @@ class WavefrontParams(PlannerParams):
     progress_window: int = 250
     min_progress: float = 0.1
     max_reversals: int = 40
+    safety_margin: float = 0.05
+    moving_memory: int = 10
+    moving_margin: float = 0.1
+    moving_clearance: float = 1.5
+    moving_weight: float = 8.0
+    stop_distance: float = 0.1
+    slow_distance: float = 0.8
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        require_positive(self, "resolution", "max_range", "lookahead", "margin", "min_progress")
+        require_positive(self, "resolution", "max_range", "lookahead", "margin", "min_progress",
+                         "slow_distance")
         require_range(self, "min_speed_ratio", 0.0, 1.0)
-        require_non_negative(self, "clearance", "clearance_weight")
-        require_count(self, "replan_every", "progress_window", "max_reversals")
+        require_non_negative(self, "clearance", "clearance_weight", "safety_margin", "moving_margin",
+                             "moving_clearance", "moving_weight", "stop_distance")
+        require_count(self, "replan_every", "progress_window", "max_reversals", "moving_memory")
+        if self.stop_distance >= self.slow_distance:
+            raise ValueError(
+                f"WavefrontParams.stop_distance ({self.stop_distance}) must be below "
+                f"slow_distance ({self.slow_distance})"
+            )
         segments = as_segments(self.walls, "WavefrontParams.walls")
         object.__setattr__(self, "walls", tuple(tuple(map(tuple, s)) for s in segments.tolist()))
         if self.extent is not None:
@@ -211,10 +265,12 @@ class WavefrontPlanner(Planner):
         self.grid: OccupancyGrid | None = None
         self._dist: np.ndarray | None = None
         self._free_distance: np.ndarray | None = None
+        self._path = np.zeros((0, 2))
         self._since_plan = 0
 
     def _reset(self) -> None:
         self.grid, self._dist, self._since_plan = None, None, 0
+        self._path = np.zeros((0, 2))
         self._monitor.reset()
 
     def _make_grid(self, pose: Pose2D) -> OccupancyGrid:
@@ -225,19 +281,36 @@ class WavefrontPlanner(Planner):
             pts = np.vstack([[pose.x, pose.y], self._goal, self._walls.reshape(-1, 2)])
             low, high = pts.min(axis=0) - p.margin, pts.max(axis=0) + p.margin
             extent = (low[0], low[1], high[0], high[1])
-        grid = OccupancyGrid(extent, p.resolution)
+        grid = OccupancyGrid(extent, p.resolution, p.moving_memory)
         grid.add_walls(self._walls)
         return grid
+
+    def _distance_to(self, mask: np.ndarray, reach: float) -> np.ndarray:
+        """Distance [m] of every cell to the nearest cell of ``mask``, exact within
+        ``reach`` [m] (the transform runs on the padded box around the mask only)."""
+        res = self.grid.resolution
+        out = np.full(mask.shape, np.inf)
+        rows, cols = np.nonzero(mask)
+        if rows.size == 0:
+            return out
+        pad = math.ceil(reach / res) + 1
+        r0, c0 = max(0, rows.min() - pad), max(0, cols.min() - pad)
+        r1, c1 = rows.max() + pad + 1, cols.max() + pad + 1
+        out[r0:r1, c0:c1] = distance_transform_edt(~mask[r0:r1, c0:c1]) * res
+        return out
 
     def _replan(self, goal_cell: tuple[int, int], cell: tuple[int, int]) -> None:
         p, grid = self.params, self.grid
         free_distance = distance_transform_edt(~grid.occupied()) * grid.resolution
-        self._free_distance = free_distance
-        blocked = free_distance <= p.robot_radius
-        band = np.clip((p.clearance - free_distance) / max(p.clearance, 1e-9), 0.0, 1.0)
-        cost = 1.0 + p.clearance_weight * band
+        moving_distance = self._distance_to(
+            grid.moving(), max(p.moving_clearance, p.robot_radius + p.moving_margin))
+        self._free_distance = np.minimum(free_distance, moving_distance)
+        blocked = (free_distance <= p.robot_radius + p.safety_margin) | (
+            moving_distance <= p.robot_radius + p.moving_margin)
+        cost = (1.0 + p.clearance_weight * _band(free_distance, p.clearance)
+                + p.moving_weight * _band(moving_distance, p.moving_clearance))
         blocked[goal_cell] = False
-        slack = _SLACK_M / grid.resolution * (1.0 + p.clearance_weight)
+        slack = _SLACK_M / grid.resolution
         self._dist = navigation_function(cost, blocked, goal_cell[0], goal_cell[1], cell[0],
                                          cell[1], slack)
         self._since_plan = 0
@@ -246,7 +319,8 @@ class WavefrontPlanner(Planner):
         """The robot's cell, or the nearest reachable one when it lies in the inflation."""
         if math.isfinite(self._dist[cell]):
             return cell
-        reach = math.ceil(self.params.robot_radius / self.grid.resolution) + 2
+        p = self.params
+        reach = math.ceil((p.robot_radius + p.moving_margin) / self.grid.resolution) + 2
         r0, c0 = max(0, cell[0] - reach), max(0, cell[1] - reach)
         window = self._dist[r0:cell[0] + reach + 1, c0:cell[1] + reach + 1]
         rows, cols = np.nonzero(np.isfinite(window))
@@ -256,39 +330,59 @@ class WavefrontPlanner(Planner):
         k = int(np.argmin(score))
         return int(rows[k] + r0), int(cols[k] + c0)
 
+    def _needs_replan(self, cell: tuple[int, int], points: np.ndarray) -> bool:
+        """Replan every ``replan_every`` calls, and at once when the robot's cell is
+        unreachable, something moving is near, or a scan return lies on the path ahead."""
+        p = self.params
+        if self._dist is None or self._since_plan >= p.replan_every:
+            return True
+        if not math.isfinite(self._dist[cell]):
+            return True
+        reach = math.ceil(_MOVING_WATCH_M / self.grid.resolution)
+        r0, c0 = max(0, cell[0] - reach), max(0, cell[1] - reach)
+        window = (slice(r0, cell[0] + reach + 1), slice(c0, cell[1] + reach + 1))
+        if self.grid.moving(window).any():
+            return True
+        ahead = self._path[:math.ceil(3.0 / self.grid.resolution)]
+        if ahead.size == 0 or points.size == 0:
+            return False
+        gap = np.hypot(ahead[:, None, 0] - points[None, :, 0], ahead[:, None, 1] - points[None, :, 1])
+        return bool(gap.min() <= p.robot_radius - self.grid.resolution)
+
     def _plan(self, pose: Pose2D, scan: Scan) -> Command:
         p = self.params
         if self.grid is None:
             self.grid = self._make_grid(pose)
         grid = self.grid
+        sensor = self.sensor_pose(pose)
+        points = self._project(scan, sensor)
         if p.use_scans:
-            self._insert(scan, pose)
+            self._insert(scan, sensor)
         cell, goal_cell = grid.cell(pose.x, pose.y), grid.cell(*self._goal)
         if cell is None or goal_cell is None:
             which = "robot" if cell is None else "goal"
             return Command(stuck=True, reason=f"the {which} is outside the planning grid")
         self._since_plan += 1
-        if self._dist is None or self._since_plan >= p.replan_every or not math.isfinite(
-            self._dist[cell]
-        ):
+        if self._needs_replan(cell, points):
             self._replan(goal_cell, cell)
         start = self._start_cell(cell)
         if start is None and p.use_scans:
             # The map may have closed the way through a wrong pose estimate: rebuild it from
             # the current scan alone before giving up.
             grid.forget_scans()
-            self._insert(scan, pose)
+            self._insert(scan, sensor)
             self._replan(goal_cell, cell)
             start = self._start_cell(cell)
         if start is None:
             return Command(stuck=True, reason="no path to the goal on the occupancy grid")
         cells = descend(self._dist, start[0], start[1])
-        path = [(pose.x, pose.y)] + [grid.center(r, c) for r, c in cells[1:-1].tolist()]
-        path.append((float(self._goal[0]), float(self._goal[1])))
+        centers = np.column_stack(grid.center(cells[1:-1, 0], cells[1:-1, 1]))
+        self._path = np.vstack([centers.reshape(-1, 2), self._goal])
+        path = [(pose.x, pose.y)] + [tuple(xy) for xy in self._path.tolist()]
         target = self._lookahead_point(path)
         dx, dy = target[0] - pose.x, target[1] - pose.y
         norm = math.hypot(dx, dy)
-        speed = p.max_speed * self._slow_down(cell)
+        speed = p.max_speed * min(self._slow_down(cell), self._governor(pose, points, dx, dy))
         velocity = (speed * dx / norm, speed * dy / norm) if norm > 0 else (0.0, 0.0)
         distance = math.hypot(self._goal[0] - pose.x, self._goal[1] - pose.y)
         reason = self._monitor.update(distance, (dx / norm, dy / norm) if norm > 0 else (0, 0))
@@ -304,14 +398,52 @@ class WavefrontPlanner(Planner):
         room = (self._free_distance[cell] - p.robot_radius) / (p.clearance - p.robot_radius)
         return min(1.0, max(p.min_speed_ratio, room))
 
-    def _insert(self, scan: Scan, pose: Pose2D) -> None:
-        self.grid.insert_scan(scan, self.sensor_pose(pose), *self._project.trig(scan),
+    def _governor(self, pose: Pose2D, points: np.ndarray, dx: float, dy: float) -> float:
+        """Speed factor from the nearest scan return in the swath the robot would sweep
+        moving along (dx, dy): 1 beyond ``slow_distance``, 0 (stop; it still turns) within
+        ``stop_distance`` of the robot's disc. Along the command, not the heading, so a
+        robot stopped in front of a person may still back away from it."""
+        p = self.params
+        norm = math.hypot(dx, dy)
+        if points.size == 0 or norm == 0.0:
+            return 1.0
+        c, s = dx / norm, dy / norm
+        dx, dy = points[:, 0] - pose.x, points[:, 1] - pose.y
+        along, across = c * dx + s * dy, -s * dx + c * dy
+        ahead = (along > 0.0) & (np.abs(across) <= p.robot_radius)
+        if not ahead.any():
+            return 1.0
+        gap = float(along[ahead].min()) - p.robot_radius
+        return min(1.0, max(0.0, (gap - p.stop_distance) / (p.slow_distance - p.stop_distance)))
+
+    def _insert(self, scan: Scan, sensor: Pose2D) -> None:
+        self.grid.insert_scan(scan, sensor, *self._project.trig(scan),
                               max_range=self.params.max_range)
 
+    def _segment_clear(self, start: tuple[float, float], end: tuple[float, float]) -> bool:
+        """Whether the straight segment keeps ``robot_radius`` from the obstacles, or, where
+        an end is nearer, gets no nearer than both ends (it cuts no corner)."""
+        grid, fd = self.grid, self._free_distance
+        n = max(2, math.ceil(2.0 * math.hypot(end[0] - start[0], end[1] - start[1])
+                             / grid.resolution) + 1)
+        t = np.linspace(0.0, 1.0, n)
+        cols = np.floor((start[0] + t * (end[0] - start[0]) - grid.origin[0]) / grid.resolution)
+        rows = np.floor((start[1] + t * (end[1] - start[1]) - grid.origin[1]) / grid.resolution)
+        rows = np.clip(rows.astype(np.int64), 0, grid.shape[0] - 1)
+        cols = np.clip(cols.astype(np.int64), 0, grid.shape[1] - 1)
+        along = fd[rows, cols]
+        return bool(along.min() >= min(self.params.robot_radius, along[0], along[-1]))
+
     def _lookahead_point(self, path: list[tuple[float, float]]) -> tuple[float, float]:
-        travelled = 0.0
+        """The farthest path point within ``lookahead`` [m] along the path whose straight
+        segment from the robot is clear (no corner cutting); else the next path point."""
+        travelled, candidates = 0.0, []
         for (x0, y0), (x1, y1) in zip(path, path[1:], strict=False):
             travelled += math.hypot(x1 - x0, y1 - y0)
-            if travelled >= self.params.lookahead:
-                return (x1, y1)
-        return path[-1]
+            if travelled > self.params.lookahead and candidates:
+                break
+            candidates.append((x1, y1))
+        for point in reversed(candidates):
+            if self._segment_clear(path[0], point):
+                return point
+        return candidates[0] if candidates else path[-1]
