@@ -40,6 +40,7 @@ from benchmarks.trajectories import (
 from corridor_env import scenarios
 from corridor_env.geometry import Pose2D
 from corridor_env.lms200_model import LMS200Config
+from localizers.mounting import sensor_motion
 
 __all__ = [
     "MODES",
@@ -188,7 +189,7 @@ def replay_task(config: dict[str, Any], root: str) -> dict[str, Any]:
     update_s = np.empty(n - 1)
     reasons = []
     for k in range(1, n):
-        est = loc.update(traj.scan(k), odom=unmount.compose(traj.odom_increment(k)).compose(mount))
+        est = loc.update(traj.scan(k), odom=sensor_motion(traj.odom_increment(k), mount))
         estimate[k] = est.pose.compose(unmount).as_array()
         ok[k - 1] = est.ok
         update_s[k - 1] = est.elapsed_s
