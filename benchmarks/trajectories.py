@@ -171,7 +171,7 @@ def record_trajectory(scenario: str, seed: int, max_steps: int) -> tuple[Traject
     try:
         _, info = env.reset(seed=int(seed))
         base = env.unwrapped
-        mount = getattr(base.laser, "mount", Pose2D())
+        mount = base.laser.mount
         robot = base.robot_config
         planner = planners.make(RECORDING_PLANNER, walls=base.world.segments.reshape(-1, 2, 2),
                                 laser_mount=mount)

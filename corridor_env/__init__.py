@@ -1,13 +1,18 @@
 """corridor-env: a pymunk corridor world with a simulated SICK LMS 200 on a
 differential-drive robot, as a Gymnasium environment.
 
-Importing the package registers ``corridor_env/Corridor-v0`` (idempotent); the env
-module itself is imported only when the env is made.
+Importing the package registers ``corridor_env/Corridor-v0`` (idempotent) without
+importing gymnasium itself: at once when gymnasium is already loaded, otherwise as soon
+as it is imported (a one-shot import hook). So ``import corridor_env`` (and the plain
+types in `corridor_env.types`, which ``localizers``, ``planners`` and ``hardware`` use)
+loads neither gymnasium nor pymunk; the env modules load only when the env is made.
 """
 
 from __future__ import annotations
 
-import gymnasium
+import importlib.abc
+import sys
+from types import ModuleType
 
 from corridor_env.geometry import Pose2D, Scan
 
@@ -17,7 +22,7 @@ __version__ = "0.1.0"
 ENV_ID = "corridor_env/Corridor-v0"
 
 
-def _register() -> None:
+def _register(gymnasium: ModuleType) -> None:
     if ENV_ID in gymnasium.registry:
         return
     gymnasium.register(
@@ -28,4 +33,34 @@ def _register() -> None:
     )
 
 
-_register()
+class _RegisterOnImport(importlib.abc.MetaPathFinder):
+    """Finds nothing itself: wraps gymnasium's loader so that the env is registered
+    right after ``gymnasium`` has been executed, then removes itself."""
+
+    def find_spec(self, name, path=None, target=None):  # noqa: D102 - MetaPathFinder API
+        if name != "gymnasium":
+            return None
+        sys.meta_path.remove(self)
+        spec = None
+        for finder in sys.meta_path:  # the finders that would have found it without us
+            find = getattr(finder, "find_spec", None)
+            spec = find(name, path, target) if find is not None else None
+            if spec is not None:
+                break
+        if spec is None or spec.loader is None or not hasattr(spec.loader, "exec_module"):
+            return spec
+        loader = spec.loader
+        exec_module = loader.exec_module
+
+        def exec_and_register(module: ModuleType) -> None:
+            exec_module(module)
+            _register(module)
+
+        loader.exec_module = exec_and_register  # type: ignore[method-assign]
+        return spec
+
+
+if "gymnasium" in sys.modules:
+    _register(sys.modules["gymnasium"])
+elif not any(isinstance(f, _RegisterOnImport) for f in sys.meta_path):
+    sys.meta_path.insert(0, _RegisterOnImport())

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -12,7 +11,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from corridor_env.config import build, require_non_negative, require_positive
+from corridor_env.config import RewardConfig, build
 from corridor_env.geometry import Pose2D, Scan
 from corridor_env.laser_source import LaserSource, ScanGeometry, resolve_laser
 from corridor_env.lms200_model import LMS200Config, SimulatedLMS200
@@ -27,26 +26,6 @@ RESET_OPTIONS = ("scenario", "start", "goal")
 POSITION_BOUND = 1000.0
 """[m] bound of the odometry and goal observations (values are clipped to it)."""
 START_TRIES = 100
-
-
-@dataclass(frozen=True)
-class RewardConfig:
-    """Reward terms and the goal test.
-
-    ``progress_weight`` [1/m] times the decrease of the distance to the goal [m];
-    ``collision_penalty`` subtracted on the step the robot touches anything;
-    ``time_cost`` subtracted every step; ``goal_tolerance`` [m]: the goal counts as
-    reached when the robot's centre is this close.
-    """
-
-    progress_weight: float = 1.0
-    collision_penalty: float = 10.0
-    time_cost: float = 0.01
-    goal_tolerance: float = 0.3
-
-    def __post_init__(self) -> None:
-        require_non_negative(self, "progress_weight", "collision_penalty", "time_cost")
-        require_positive(self, "goal_tolerance")
 
 
 def _pose(value: Any, what: str) -> Pose2D:
@@ -108,8 +87,10 @@ class CorridorEnv(gymnasium.Env):
     world frame). Without them start and goal are drawn from the scenario's jitter.
 
     Constructor: ``scenario`` (built-in name, TOML path or `Scenario`); ``laser`` (None:
-    a `SimulatedLMS200` with ``laser_config``; a `LaserSource`; ``"lms200:<url>"`` for
-    the real device; or a sequence of these); ``laser_config``, ``robot_config``,
+    a `SimulatedLMS200` with ``laser_config``; a `LaserSource` with its own ``mount``;
+    ``"<name>:<target>"`` from the `corridor_env.laser_source.LASERS` registry, e.g.
+    ``"lms200:<url>"`` for the real device, mounted at ``laser_config.mount``; or a
+    sequence of these); ``laser_config``, ``robot_config``,
     ``odometry_config``, ``reward_config`` (dataclasses or dicts of overrides); ``dt``
     [s] control step; ``render_mode`` ``"human"`` or ``"rgb_array"``.
 
@@ -146,8 +127,10 @@ class CorridorEnv(gymnasium.Env):
         specs = list(laser) if isinstance(laser, Sequence) and not isinstance(laser, str) else [laser]
         if not specs:
             raise ValueError("laser sequence is empty: give at least one laser")
+        mount = self.laser_config.mount_pose
         self.lasers: list[LaserSource] = [
-            SimulatedLMS200(self.laser_config) if s is None else resolve_laser(s) for s in specs
+            SimulatedLMS200(self.laser_config) if s is None else resolve_laser(s, mount)
+            for s in specs
         ]
         self.laser = self.lasers[0]
         self.scan_geometry: ScanGeometry = self.laser.geometry

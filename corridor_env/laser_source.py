@@ -1,11 +1,17 @@
-"""The laser interface the env reads scans through, and resolution of laser specs.
+"""The laser interface the env reads scans through, and the registry of laser sources.
 
-Anything with a ``geometry`` (beam layout and range limits) and a
-``measure(world, pose, stamp, rng)`` method is a laser: the simulated LMS 200
-(`corridor_env.lms200_model`), the real serial device (`hardware.SerialLaser`), or a
-recorded log. The env passes the robot's true pose; a real sensor ignores the world and
-the pose and returns what it saw. A laser given as the string ``"lms200:<pyserial url>"``
-is resolved lazily here, so ``corridor_env`` never imports ``hardware`` at import time.
+Anything with a ``geometry`` (beam layout and range limits), a ``mount`` (its `Pose2D`
+on the robot; required, never assumed zero) and a ``measure(world, pose, stamp, rng)``
+method is a laser: the simulated LMS 200 (`corridor_env.lms200_model`), the real serial
+device (`hardware.SerialLaser`), a recorded log (`hardware.logs.LogLaser`) or a plugin.
+The env passes the robot's true pose; a real sensor ignores the world and the pose and
+returns what it saw.
+
+A laser given as a string ``"<name>:<target>"`` is made by the class registered as
+``name`` in `LASERS`, called as ``cls(target, mount=mount)``. Third-party classes plug in
+through the entry-point group ``corridor_env.lasers``; ``lms200`` is registered there by
+the ``hardware`` package (pyproject entry points), so ``corridor_env`` imports nothing of
+``hardware``. Numpy only: no gymnasium, no pymunk.
 """
 
 from __future__ import annotations
@@ -18,8 +24,9 @@ import numpy as np
 
 from corridor_env.config import require_positive
 from corridor_env.geometry import Pose2D, Scan
+from corridor_env.registry import Registry
 
-__all__ = ["ScanGeometry", "LaserSource", "resolve_laser"]
+__all__ = ["ScanGeometry", "LaserSource", "LASERS", "resolve_laser", "require_mount"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -65,6 +72,11 @@ class LaserSource(Protocol):
         """Beam layout and range limits of the scans this laser returns."""
         ...
 
+    @property
+    def mount(self) -> Pose2D:
+        """The scanner's pose on the robot (robot frame)."""
+        ...
+
     def measure(self, world: Any, pose: Pose2D, stamp: float, rng: np.random.Generator) -> Scan:
         """One scan taken at robot pose ``pose`` (world frame) at sim time ``stamp`` [s].
 
@@ -78,24 +90,44 @@ class LaserSource(Protocol):
         ...
 
 
-def resolve_laser(spec: Any) -> Any:
+LASERS: Registry[Any] = Registry("laser source", "corridor_env.lasers", {})
+"""Laser sources by name, for ``"<name>:<target>"`` specs (``lms200`` from ``hardware``)."""
+
+
+def require_mount(mount: Any, owner: str) -> Pose2D:
+    """``mount`` as a `Pose2D` (a `Pose2D` or (x, y, theta)); ``ValueError`` naming
+    ``owner`` otherwise. Laser sources call it so that no mount is ever left out."""
+    if isinstance(mount, Pose2D):
+        return mount
+    try:
+        return Pose2D.from_array(mount)
+    except (TypeError, ValueError):
+        raise ValueError(f"{owner} needs mount: its Pose2D (x, y, theta) on the robot, "
+                         f"got {mount!r}") from None
+
+
+def resolve_laser(spec: Any, mount: Pose2D) -> LaserSource:
     """Turn a laser spec into a laser object.
 
-    ``None`` is left to the caller (the env builds its simulated default); an object
-    with ``measure`` and ``geometry`` is used as is; ``"lms200:<url>"`` opens the real
-    device through ``hardware.SerialLaser`` (imported only then).
+    An object with ``geometry``, ``mount`` and ``measure`` is used as is (its own mount);
+    ``"<name>:<target>"`` is made by `LASERS` at ``mount`` (e.g. ``"lms200:/dev/ttyUSB0"``
+    opens the real device through ``hardware.SerialLaser``, imported only then).
     """
-    if spec is None or isinstance(spec, LaserSource):
-        return spec
     if isinstance(spec, str):
-        scheme, sep, url = spec.partition(":")
-        if scheme == "lms200" and sep and url:
-            from hardware import SerialLaser  # lazy: corridor_env must not need hardware
-
-            return SerialLaser(url)
-        raise ValueError(
-            f"laser string must be 'lms200:<pyserial url>' (e.g. 'lms200:/dev/ttyUSB0'), got {spec!r}"
-        )
-    raise ValueError(
-        f"laser must be None, 'lms200:<url>' or an object with geometry and measure(); got {type(spec).__name__}"
-    )
+        name, sep, target = spec.partition(":")
+        if not (sep and target and name.isidentifier()):
+            raise ValueError(f"laser string must be '<name>:<target>' (e.g. 'lms200:/dev/ttyUSB0'; "
+                             f"names: {', '.join(LASERS.available()) or 'none installed'}), "
+                             f"got {spec!r}")
+        if name not in LASERS.available():
+            raise ValueError(f"unknown laser source {name!r}; available: "
+                             f"{', '.join(LASERS.available()) or 'none'} (entry-point group "
+                             f"{LASERS.group!r}; reinstall the package if 'lms200' is missing)")
+        spec = LASERS.get(name)(target, mount=mount)
+    if not isinstance(spec, LaserSource):
+        missing = [a for a in ("geometry", "mount", "measure", "close") if not hasattr(spec, a)]
+        raise ValueError(f"laser must be '<name>:<target>' or an object with geometry, mount, "
+                         f"measure() and close(); {type(spec).__name__} lacks {', '.join(missing)}")
+    if not isinstance(spec.mount, Pose2D):
+        raise ValueError(f"{type(spec).__name__}.mount must be a Pose2D, got {spec.mount!r}")
+    return spec

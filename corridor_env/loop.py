@@ -176,7 +176,7 @@ def _make_localizer(cfg: LoopConfig, u: Any, localizers: Any) -> Any:
     if dataclasses.is_dataclass(cls.Params) and "laser_mount" in {
         f.name for f in dataclasses.fields(cls.Params)
     }:
-        params.setdefault("laser_mount", getattr(u.laser, "mount", Pose2D()))
+        params.setdefault("laser_mount", u.laser.mount)
     return localizers.make(cfg.localizer, **params)
 
 
@@ -187,7 +187,7 @@ def _run(cfg: LoopConfig, env: Any, info: dict[str, Any], localizers: Any, plann
     start, goal = info["pose"], tuple(float(g) for g in world.goal)
     rc = u.robot_config
     planner_params = dict(cfg.planner_params)
-    planner_params.setdefault("laser_mount", getattr(u.laser, "mount", Pose2D()))
+    planner_params.setdefault("laser_mount", u.laser.mount)
     planner_params.setdefault("robot_radius", math.hypot(rc.length, rc.width) / 2)  # turns clear
     planner_params.setdefault("goal_tolerance", u.reward_config.goal_tolerance)
     if cfg.use_map:
@@ -247,7 +247,7 @@ def _run(cfg: LoopConfig, env: Any, info: dict[str, Any], localizers: Any, plann
             break
         if terminated or truncated:
             break
-    mount = getattr(u.laser, "mount", Pose2D())
+    mount = u.laser.mount
     return EpisodeResult.from_trace(
         cfg, Trace.from_rows(rows, scan), outcome=outcome, stuck_reason=stuck_reason,
         reached_at=reached_at, start=start, goal=goal, success_radius=success_radius,

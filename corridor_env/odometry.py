@@ -16,35 +16,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from corridor_env.config import require_non_negative, require_positive
+from corridor_env.config import OdometryConfig
 from corridor_env.geometry import Pose2D
 
 __all__ = ["OdometryConfig", "WheelErrors", "Odometry", "BatchOdometry"]
-
-
-@dataclass(frozen=True)
-class OdometryConfig:
-    """Encoder resolution and error magnitudes.
-
-    ``encoder_ticks``: ticks per wheel revolution; ``wheel_diameter_error``: 1-sigma
-    relative error of each wheel's true diameter (drawn per episode);
-    ``track_width_error``: 1-sigma relative error of the true track width (per episode);
-    ``slip``: 1-sigma of the fraction of ground speed lost per wheel per control step
-    (a wheel only loses motion: the loss is ``|N(0, slip)|``, capped at 1).
-    """
-
-    encoder_ticks: int = 4096
-    wheel_diameter_error: float = 0.002
-    track_width_error: float = 0.005
-    slip: float = 0.01
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.encoder_ticks, int) or self.encoder_ticks < 1:
-            raise ValueError(
-                f"OdometryConfig.encoder_ticks must be a positive integer, got {self.encoder_ticks!r}"
-            )
-        require_positive(self, "encoder_ticks")
-        require_non_negative(self, "wheel_diameter_error", "track_width_error", "slip")
 
 
 @dataclass(frozen=True)

@@ -76,7 +76,7 @@ class Renderer:
                                                             * self._scale)), 2)
         pose = env.robot.pose
         for laser, scan in zip(env.lasers, env.last_scans, strict=True):
-            sensor = pose.compose(getattr(laser, "mount", None) or type(pose)())
+            sensor = pose.compose(laser.mount)
             hits = scan.points()
             if len(hits):
                 for x, y in self.to_pixels(sensor.transform_points(hits)):

@@ -11,43 +11,15 @@ and people, so a robot pushing into a wall stops while its wheels keep turning.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import pymunk
 import shapely
 
-from corridor_env.config import require_positive
+from corridor_env.config import RobotConfig
 from corridor_env.geometry import Pose2D
 from corridor_env.world import ROBOT_COLLISION_TYPE, World
 
 __all__ = ["RobotConfig", "Robot", "footprint", "fits"]
-
-
-@dataclass(frozen=True)
-class RobotConfig:
-    """Robot geometry and motor limits.
-
-    ``length``, ``width`` [m]: the box (x forward); ``mass`` [kg]; ``wheel_radius`` [m]
-    and ``track_width`` [m] (distance between the side wheels' contact points), nominal
-    values; ``max_wheel_speed`` [m/s]: wheel surface speed limit (also the action
-    bound); ``max_wheel_accel`` [m/s^2]: how fast a wheel's speed may change;
-    ``substeps``: pymunk steps per control step.
-    """
-
-    length: float = 0.6
-    width: float = 0.5
-    mass: float = 40.0
-    wheel_radius: float = 0.1
-    track_width: float = 0.45
-    max_wheel_speed: float = 1.0
-    max_wheel_accel: float = 2.0
-    substeps: int = 2
-
-    def __post_init__(self) -> None:
-        require_positive(self, "length", "width", "mass", "wheel_radius", "track_width",
-                         "max_wheel_speed", "max_wheel_accel")
-        if not isinstance(self.substeps, int) or self.substeps < 1:
-            raise ValueError(f"RobotConfig.substeps must be a positive integer, got {self.substeps!r}")
 
 
 _UNIT_BOX = ((-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0))

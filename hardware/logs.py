@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from corridor_env.geometry import Pose2D, Scan
-from corridor_env.laser_source import ScanGeometry
+from corridor_env.laser_source import ScanGeometry, require_mount
 
 __all__ = [
     "NO_RETURN_M",
@@ -648,11 +648,13 @@ class LogLaser:
     Each `measure` returns the next scan of the log in time order, re-stamped with the
     env's ``stamp`` (the log's own ipc time is in `last_log_stamp`); the world and the
     pose are ignored, as with a real sensor. When the log runs out, `measure` raises
-    `EOFError`, or starts again with ``loop=True``. ``source`` is a `CarmenLog` or a path.
+    `EOFError`, or starts again with ``loop=True``. ``source`` is a `CarmenLog` or a path;
+    ``mount`` (required) is the recorded laser's `Pose2D` on the robot.
     """
 
-    def __init__(self, source: CarmenLog | str | os.PathLike[str], *, rear: bool = False,
-                 loop: bool = False) -> None:
+    def __init__(self, source: CarmenLog | str | os.PathLike[str], *, mount: Pose2D,
+                 rear: bool = False, loop: bool = False) -> None:
+        self.mount = require_mount(mount, "LogLaser")
         log = source if isinstance(source, CarmenLog) else read_carmen(source)
         self._block = log.rear_laser if rear else log.laser
         if len(self._block) == 0:

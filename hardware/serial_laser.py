@@ -1,8 +1,10 @@
 """SerialLaser: a real (or emulated) LMS 200 behind the env's laser interface.
 
-``gymnasium.make("corridor_env/Corridor-v0", laser=SerialLaser("/dev/ttyUSB0"))`` or
-``laser="lms200:/dev/ttyUSB0"`` feeds the env from the device: ``measure`` ignores the
-simulated world and pose and returns the newest scan the unit has sent.
+``gymnasium.make("corridor_env/Corridor-v0", laser=SerialLaser("/dev/ttyUSB0", mount=m))``
+or ``laser="lms200:/dev/ttyUSB0"`` (registered as the ``lms200`` laser source in the
+``corridor_env.lasers`` entry-point group; the env mounts it where its simulated laser
+would be) feeds the env from the device: ``measure`` ignores the simulated world and pose
+and returns the newest scan the unit has sent.
 """
 
 from __future__ import annotations
@@ -12,18 +14,20 @@ from typing import Any
 import numpy as np
 
 from corridor_env.geometry import Pose2D, Scan
-from corridor_env.laser_source import ScanGeometry
+from corridor_env.laser_source import ScanGeometry, require_mount
 
 __all__ = ["SerialLaser"]
 
 
 class SerialLaser:
-    """The LaserSource for an LMS 200 at a pyserial ``url``; keywords go to
-    `hardware.lms200.driver.LMS200` (baud, angle, resolution, units, streaming, ...)."""
+    """The LaserSource for an LMS 200 at a pyserial ``url``, mounted at ``mount`` (its
+    `Pose2D` on the robot; required); other keywords go to `hardware.lms200.driver.LMS200`
+    (baud, angle, resolution, units, streaming, ...)."""
 
-    def __init__(self, url: str, **driver_options: Any) -> None:
+    def __init__(self, url: str, *, mount: Pose2D, **driver_options: Any) -> None:
         from hardware.lms200.driver import LMS200  # pyserial only when a device is used
 
+        self.mount = require_mount(mount, "SerialLaser")
         self.driver = LMS200(url, **driver_options)
         self._geometry: ScanGeometry | None = None
 
@@ -49,4 +53,4 @@ class SerialLaser:
         self.driver.close()
 
     def __repr__(self) -> str:
-        return f"SerialLaser({self.driver!r})"
+        return f"SerialLaser({self.driver!r}, mount={self.mount})"

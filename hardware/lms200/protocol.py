@@ -14,6 +14,9 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from corridor_env import lms200_spec
+from corridor_env.lms200_spec import REVOLUTION_S  # one mirror revolution [s], section 8
+
 __all__ = [
     "STX", "ACK", "NAK", "HOST_ADDRESS", "DEVICE_ADDRESS", "MAX_LENGTH", "STATUS_OK",
     "BAUD_CODES", "BAUD_RATES", "VARIANTS", "PASSWORD", "ProtocolError",
@@ -33,7 +36,6 @@ PASSWORD = b"SICK_LMS"
 #: command 20h sub-codes for each baud rate (section 3.4: the order is not the obvious one)
 BAUD_CODES = {9600: 0x42, 19200: 0x41, 38400: 0x40, 500000: 0x48}
 BAUD_RATES = {code: baud for baud, code in BAUD_CODES.items()}
-REVOLUTION_S = 0.01332  # one mirror revolution [s], section 8
 
 
 class ProtocolError(ValueError):
@@ -267,7 +269,7 @@ class Variant:
         return _words([self.angle, self.resolution])
 
 
-VARIANTS = frozenset({(180, 100), (180, 50), (100, 100), (100, 50), (100, 25)})
+VARIANTS = frozenset((fov, round(res * 100)) for fov, res in lms200_spec.VARIANTS)  # 0.01 deg
 
 _DISTANCE_BITS = {0x00: 13, 0x01: 13, 0x02: 13, 0x03: 14, 0x04: 14, 0x05: 15, 0x06: 15}
 _UNIT_M = {"mm": 0.001, "cm": 0.01}

@@ -154,8 +154,10 @@ def test_constructor_validates():
         CorridorEnv(robot_config={"max_wheel_speed": -1.0})
     with pytest.raises(ValueError, match="no field"):
         CorridorEnv(laser_config={"beams": 3})
-    with pytest.raises(ValueError, match="laser string"):
+    with pytest.raises(ValueError, match="unknown laser source 'sick'; available: .*lms200"):
         CorridorEnv(laser="sick:/dev/ttyUSB0")
+    with pytest.raises(ValueError, match="laser string"):
+        CorridorEnv(laser="/dev/ttyUSB0")
     with pytest.raises(ValueError, match="render_mode"):
         CorridorEnv(render_mode="ascii")
 

@@ -132,9 +132,9 @@ def test_emulate_command_serves_tcp(source, tmp_path):
 
 
 def test_serial_laser_is_a_laser_source(device_url, want):
-    laser = hardware.SerialLaser(device_url, settle=0.02)
+    laser = hardware.SerialLaser(device_url, mount=Pose2D(0.2, 0.0, 0.0), settle=0.02)
     try:
-        assert isinstance(laser, LaserSource)
+        assert isinstance(laser, LaserSource) and laser.mount == Pose2D(0.2, 0.0, 0.0)
         g = laser.geometry
         assert (g.n_beams, g.range_max) == (181, pytest.approx(8.182))
         scan = laser.measure(None, Pose2D(), 0.0, np.random.default_rng(0))
@@ -145,7 +145,7 @@ def test_serial_laser_is_a_laser_source(device_url, want):
 
 @pytest.mark.parametrize("as_string", [False, True])
 def test_env_observations_are_the_emulated_ranges(device_url, want, as_string):
-    laser = "lms200:" + device_url if as_string else hardware.SerialLaser(device_url)
+    laser = "lms200:" + device_url if as_string else hardware.SerialLaser(device_url, mount=Pose2D(0.25, 0, 0))
     env = gymnasium.make("corridor_env/Corridor-v0", scenario="straight", laser=laser)
     try:
         obs, info = env.reset(seed=0)

@@ -175,8 +175,8 @@ def test_relations_parse_and_errors(excerpt_relations):
 
 def test_log_laser_is_a_laser_source(excerpt_log):
     log = read_carmen(excerpt_log)
-    laser = LogLaser(log)
-    assert isinstance(laser, LaserSource)
+    laser = LogLaser(log, mount=Pose2D(0.1, 0.0, 0.0))
+    assert isinstance(laser, LaserSource) and laser.mount == Pose2D(0.1, 0.0, 0.0)
     g = laser.geometry
     assert (g.n_beams, g.range_max) == (180, 80.0)
     rng = np.random.default_rng(0)
@@ -190,11 +190,13 @@ def test_log_laser_is_a_laser_source(excerpt_log):
         laser.measure(None, Pose2D(), 0.0, rng)
     with pytest.raises(EOFError, match="101 scans"):
         laser.measure(None, Pose2D(), 0.0, rng)
-    looping = LogLaser(excerpt_log, loop=True)
+    looping = LogLaser(excerpt_log, mount=Pose2D(), loop=True)
     scans = [looping.measure(None, Pose2D(), 0.0, rng) for _ in range(102)]
     np.testing.assert_array_equal(scans[101].ranges, scans[0].ranges)
     with pytest.raises(ValueError, match="no FLASER scans"):
-        LogLaser(parse_carmen("ODOM 0 0 0 0 0 0 1.0 nohost 0"))
+        LogLaser(parse_carmen("ODOM 0 0 0 0 0 0 1.0 nohost 0"), mount=Pose2D())
+    with pytest.raises(ValueError, match="LogLaser needs mount"):
+        LogLaser(log, mount=None)
 
 
 def test_interpolated_odometry_matches_odom_messages(excerpt_log):
