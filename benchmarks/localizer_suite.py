@@ -38,9 +38,6 @@ from benchmarks.trajectories import (
     scenario_hash,
 )
 from corridor_env import scenarios
-from corridor_env.geometry import Pose2D
-from corridor_env.lms200_model import LMS200Config
-from localizers.mounting import sensor_motion
 
 __all__ = [
     "MODES",
@@ -107,18 +104,12 @@ class SuiteConfig:
             raise ValueError(f"SuiteConfig.max_steps must be >= 2, got {self.max_steps}")
 
 
-def localizer_params(name: str, seed: int, mount: bool = False) -> dict[str, Any]:
-    """Overrides of ``name``'s defaults: its ``seed`` field (if any) set to ``seed``; with
-    ``mount``, its ``laser_mount`` field (if any) set to the env's default laser mount
-    (the closed loop runs the localizer on the robot's frame)."""
+def localizer_params(name: str, seed: int) -> dict[str, Any]:
+    """Overrides of ``name``'s defaults: its ``seed`` field (if any) set to ``seed``. (The
+    loop gives every localizer the platform's laser mount, in replays and closed loops.)"""
     params_cls = localizers.registry.get(name).Params
     names = {f.name for f in fields(params_cls)} if params_cls is not type(None) else set()
-    out: dict[str, Any] = {}
-    if "seed" in names:
-        out["seed"] = int(seed)
-    if mount and "laser_mount" in names:
-        out["laser_mount"] = list(LMS200Config().mount)
-    return out
+    return {"seed": int(seed)} if "seed" in names else {}
 
 
 def recording_configs(suite: SuiteConfig) -> list[dict[str, Any]]:
@@ -146,7 +137,7 @@ def closed_loop_config(scenario: str, seed: int, localizer: str, planner: str,
     """The config of one closed-loop episode (the planner gets the scenario's map)."""
     return {"mode": "closed_loop", "scenario": scenario, "scenario_hash": scenario_hash(scenario),
             "seed": seed, "localizer": localizer,
-            "params": localizer_params(localizer, seed, mount=True), "planner": planner,
+            "params": localizer_params(localizer, seed), "planner": planner,
             "use_map": True, "max_steps": max_steps}
 
 
@@ -172,29 +163,19 @@ def _scored(estimate: np.ndarray, truth: np.ndarray, ok: np.ndarray, update_s: n
 def replay_task(config: dict[str, Any], root: str) -> dict[str, Any]:
     """Replay the recorded trajectory of ``config`` through its localizer and score it.
 
-    The localizer runs in the laser's frame (reset at the laser's true pose, odometry
-    increments moved to the laser, ``m^-1 odom m``), which is exact for any localizer
-    whether or not it knows the mount ``m``; its estimates are moved back to the robot
-    (``estimate m^-1``) and scored against the true robot poses, as in the closed loop.
+    The replay is the closed loop (`corridor_env.loop.run_on`) on the recording as an
+    open-loop platform (`Trajectory.platform`), so the localizer gets the laser's mount
+    and the odometry increments exactly as in a closed-loop episode; its estimates are
+    robot poses, scored against the true robot poses.
     """
+    from corridor_env.loop import run_on  # imported lazily: it needs the planners
+
     traj = Trajectory.load(Path(root) / config["trajectory"], config["trajectory_sha256"])
-    loc = localizers.make(config["localizer"], **config["params"])
-    mount = traj.laser_mount
-    unmount = mount.inverse()
-    loc.reset(traj.scan(0), Pose2D.from_array(traj.truth[0]).compose(mount))
-    n = len(traj)
-    estimate = np.empty((n, 3))
-    estimate[0] = traj.truth[0]
-    ok = np.empty(n - 1, dtype=bool)
-    update_s = np.empty(n - 1)
-    reasons = []
-    for k in range(1, n):
-        est = loc.update(traj.scan(k), odom=sensor_motion(traj.odom_increment(k), mount))
-        estimate[k] = est.pose.compose(unmount).as_array()
-        ok[k - 1] = est.ok
-        update_s[k - 1] = est.elapsed_s
-        reasons.append(est.reason)
-    return _scored(estimate, traj.truth, ok, update_s, reasons)
+    res = run_on(traj.platform(), localizer=config["localizer"],
+                 localizer_params=config["params"], planner=None, seed=config["seed"])
+    tr = res.trace
+    return _scored(tr.estimate, traj.truth, tr.localizer_ok[1:], tr.stage_time[1:, 0],
+                   list(tr.localizer_reason[1:]))
 
 
 def closed_loop_task(config: dict[str, Any], root: str) -> dict[str, Any]:
@@ -206,7 +187,8 @@ def closed_loop_task(config: dict[str, Any], root: str) -> dict[str, Any]:
                       planner=config["planner"], use_map=config["use_map"], seed=config["seed"],
                       localizer_params=config["params"], max_steps=config["max_steps"])
     tr = res.trace
-    out = _scored(tr.estimate, tr.true_pose, tr.localizer_ok[1:], tr.stage_time[1:, 0], [])
+    out = _scored(tr.estimate, tr.true_pose, tr.localizer_ok[1:], tr.stage_time[1:, 0],
+                  list(tr.localizer_reason[1:]))
     out.update(truth=tr.true_pose, outcome=res.outcome, success=bool(res.success),
                collisions=int(res.collisions), steps=int(res.steps))
     return out

@@ -23,6 +23,7 @@ import argparse
 import ast
 import math
 import time
+from dataclasses import fields, is_dataclass
 from pathlib import Path
 from typing import Any
 
@@ -34,8 +35,10 @@ from benchmarks.records import sha256_file, write_json_atomic
 from benchmarks.relations import SHORT_GAP_S, score_relations
 from benchmarks.report import Column, format_table
 from benchmarks.sweep import run_check, run_sweep
-from corridor_env.geometry import Pose2D, relative_arrays
+from corridor_env.geometry import Pose2D
+from corridor_env.platform import ReplayPlatform
 from hardware.logs import CarmenLog, LaserMessages, Relations, read_carmen, read_relations, scan_of
+from hardware.platforms import log_mount
 
 __all__ = ["add_arguments", "run", "replay_task", "replay_localizer", "parse_spec",
            "DEFAULT_DATA", "PAPER_ROWS", "ICP_VARIANTS"]
@@ -84,27 +87,21 @@ def parse_spec(spec: str) -> tuple[str, dict[str, Any]]:
 
 
 def replay_localizer(localizer: localizers.Localizer, laser: LaserMessages, odom: np.ndarray,
+                     mount: Pose2D = Pose2D(),
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
-    """Feed every scan of ``laser`` with the increments of ``odom`` (N, 3) to
-    ``localizer``; return the online poses (N, 3) (starting at the first odometry pose),
-    the ok flags (N-1,), the update times (N-1,) [s] and, for a localizer that refines its
-    past (a SLAM method with ``refined_trajectory()``), its final trajectory (N, 3), else
-    None."""
-    n = len(laser)
-    poses = np.empty((n, 3))
-    poses[0] = odom[0]
-    ok = np.ones(max(n - 1, 0), dtype=bool)
-    elapsed = np.zeros(max(n - 1, 0))
-    increments = relative_arrays(odom[1:], odom[:-1])
-    localizer.reset(scan_of(laser, 0), Pose2D.from_array(odom[0]))
-    for i in range(1, n):
-        est = localizer.update(scan_of(laser, i), Pose2D.from_array(increments[i - 1]))
-        poses[i] = est.pose.as_array()
-        ok[i - 1] = est.ok
-        elapsed[i - 1] = est.elapsed_s
-    refine = getattr(localizer, "refined_trajectory", None)
-    refined = None if refine is None else np.asarray(refine(), dtype=np.float64)
-    return poses, ok, elapsed, refined
+    """Feed every scan of ``laser`` (a laser at ``mount`` on the robot) with the
+    increments of ``odom`` (N, 3) to ``localizer`` through the closed loop, open loop
+    (`corridor_env.loop.run_on` on a `ReplayPlatform`); return the online poses (N, 3)
+    (starting at the first odometry pose), the ok flags (N-1,), the update times (N-1,)
+    [s] and, for a localizer that refines its past (a SLAM method with
+    ``refined_trajectory()``), its final trajectory (N, 3), else None."""
+    from corridor_env.loop import run_on  # lazy: the loop imports the planners
+
+    platform = ReplayPlatform([scan_of(laser, i) for i in range(len(laser))], odom,
+                              laser.stamp, mount=mount)
+    res = run_on(platform, localizer_object=localizer, planner=None)
+    tr = res.trace
+    return tr.estimate, tr.localizer_ok[1:], tr.stage_time[1:, 0], res.refined
 
 
 def _load(config: dict[str, Any]) -> tuple[CarmenLog, Relations]:
@@ -132,8 +129,12 @@ def replay_task(config: dict[str, Any], root: str) -> dict[str, Any]:
     else:
         name, params = parse_spec(config["localizer"])
         try:
+            mount = log_mount(log)
+            kind = localizers.registry.get(name).Params
+            if is_dataclass(kind) and "laser_mount" in {f.name for f in fields(kind)}:
+                params.setdefault("laser_mount", mount)  # the loop's one mount convention
             poses, ok, elapsed, refined = replay_localizer(localizers.make(name, **params),
-                                                           log.laser, odom)
+                                                           log.laser, odom, mount)
         except Exception as exc:  # reported in the table, not fatal to it (its record stays:
             # delete <out>/records/<key>.json to retry after a fix)
             return {"error": f"{type(exc).__name__}: {exc}", "scans": len(log.laser),

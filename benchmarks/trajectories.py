@@ -1,7 +1,7 @@
 """Recorded simulator trajectories: what a replay feeds every localizer.
 
-`record_trajectory` drives the env once per (scenario, seed) with a planner-driven
-policy that knows the true pose (the wavefront planner on the scenario's walls and the
+`record_trajectory` drives the env once per (scenario, seed) through the closed loop
+with the ``ground_truth`` oracle (the wavefront planner on the scenario's walls and the
 path-tracking controller), so the drive itself does not depend on any localizer. Every
 step's scan, wheel-odometry pose and true pose are kept in a `Trajectory`, saved as an
 ``.npz`` under the results folder. Every localizer replayed on it sees the same scans.
@@ -20,15 +20,14 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
-import gymnasium
 import numpy as np
 from numpy.typing import NDArray
 
-import corridor_env
 from benchmarks.metrics import distance_travelled
 from benchmarks.records import sha256_file
 from corridor_env import scenarios
 from corridor_env.geometry import Pose2D, Scan
+from corridor_env.platform import ReplayPlatform
 
 __all__ = [
     "Trajectory",
@@ -111,6 +110,12 @@ class Trajectory:
         """The laser's pose in the robot frame."""
         return Pose2D.from_array(self.mount)
 
+    def platform(self) -> ReplayPlatform:
+        """The recording as an open-loop platform with its ground truth, for the loop."""
+        return ReplayPlatform([self.scan(k) for k in range(len(self))], self.odom, self.stamps,
+                              mount=self.laser_mount, truth=self.truth,
+                              walls=self.walls.reshape(-1, 2, 2))
+
     def arrays(self) -> dict[str, np.ndarray]:
         """Every field as a numpy array, in field order."""
         return {f.name: np.asarray(getattr(self, f.name), dtype=np.float64) for f in fields(self)}
@@ -161,54 +166,22 @@ class Trajectory:
 def record_trajectory(scenario: str, seed: int, max_steps: int) -> tuple[Trajectory, str]:
     """Drive ``scenario`` from the env's reset with ``seed`` to its goal (or ``max_steps``).
 
-    Returns the trajectory and how the drive ended: ``"reached"``, ``"stuck"`` (the
-    planner found no way on), ``"collision"``, ``"time limit"`` (the env's) or
-    ``"max steps"``.
+    The drive is the closed loop (`corridor_env.loop`) on the simulation with the
+    ``ground_truth`` oracle as its localizer and `RECORDING_PLANNER` on the scenario's
+    map. Returns the trajectory and how the drive ended: ``"reached"``, ``"stuck"`` (the
+    planner found no way on), ``"collision"`` or ``"max steps"``.
     """
-    import planners  # benchmarks may import planners; corridor_env never does
+    from corridor_env.loop import run_episode  # lazy: it imports the planners
 
-    env = gymnasium.make(corridor_env.ENV_ID, scenario=scenario)
-    try:
-        _, info = env.reset(seed=int(seed))
-        base = env.unwrapped
-        mount = base.laser.mount
-        robot = base.robot_config
-        planner = planners.make(RECORDING_PLANNER, walls=base.world.segments.reshape(-1, 2, 2),
-                                laser_mount=mount)
-        planner.reset(goal=base.world.goal)
-        controller = planners.Controller(track_width=robot.track_width, dt=base.dt,
-                                         max_wheel_speed=robot.max_wheel_speed,
-                                         max_wheel_accel=robot.max_wheel_accel)
-        steps = [info]
-        outcome = "max steps"
-        for _ in range(int(max_steps)):
-            cmd = planner.plan(info["pose"], info["scan"])
-            if cmd.reached or cmd.stuck:
-                outcome = "reached" if cmd.reached else "stuck"
-                break
-            action = np.asarray(controller.command(info["pose"], cmd), dtype=np.float32)
-            _, _, terminated, truncated, info = env.step(action)
-            steps.append(info)
-            if terminated or truncated:
-                outcome = ("collision" if info["collision"] else "reached" if info["goal_reached"]
-                           else "time limit")
-                break
-        first = steps[0]["scan"]
-        traj = Trajectory(
-            ranges=np.array([s["scan"].ranges for s in steps]),
-            angle_min=first.angle_min,
-            angle_increment=first.angle_increment,
-            range_min=first.range_min,
-            range_max=first.range_max,
-            stamps=np.array([s["scan"].stamp for s in steps]),
-            odom=np.array([s["odom_pose"].as_array() for s in steps]),
-            truth=np.array([s["pose"].as_array() for s in steps]),
-            mount=mount.as_array(),
-            walls=np.asarray(base.world.segments, dtype=np.float64).reshape(-1, 4),
-        )
-        return traj, outcome
-    finally:
-        env.close()
+    res = run_episode(scenario=scenario, seed=int(seed), localizer="ground_truth",
+                      planner=RECORDING_PLANNER, use_map=True, max_steps=int(max_steps))
+    tr = res.trace
+    amin, inc, rmin, rmax = tr.scan_geometry
+    traj = Trajectory(ranges=tr.ranges, angle_min=amin, angle_increment=inc, range_min=rmin,
+                      range_max=rmax, stamps=tr.time, odom=tr.odometry, truth=tr.true_pose,
+                      mount=np.asarray(res.laser_mount, dtype=np.float64),
+                      walls=res.walls.reshape(-1, 4))
+    return traj, "max steps" if res.outcome == "time limit" else res.outcome
 
 
 def recording_task(config: dict[str, Any], root: str) -> dict[str, Any]:

@@ -1,13 +1,19 @@
-"""The closed loop: localize -> plan -> control -> env.step, until the goal is reached.
+"""The closed loop: localize -> plan -> control -> platform step, until the goal is reached.
 
 The thesis's three stages run in order every control step (thesis section 6: "this
 localization, path planning and path tracking algorithm should run in this order until
-the robot reaches the goal position"). The planner sees the localizer's estimate, never
+the robot reaches the goal position"). The loop drives a `corridor_env.platform.Platform`
+(the simulation by default; a log, the real robot or the digital twin by name, see
+``LoopConfig.platform``) and sees only what it reports: scans, odometry, a clock, and
+ground truth where the platform has it. The planner sees the localizer's estimate, never
 the ground truth; the truth is recorded beside it. (Only the explicit oracle
 ``localizer="ground_truth"`` hands the planner the true pose, to compare planners free
-of localization error.) The localizer starts from the true
-start pose (the robot knows where it starts; the goal is given relative to it), so the
-estimate, the goal and the scenario map share the world frame.
+of localization error.) The localizer starts from the platform's start pose (the robot
+knows where it starts; the goal is given relative to it), so the estimate, the goal and
+the map share the world frame.
+
+One mount convention: the localizer and the planner get the platform's first laser's
+mount as ``laser_mount`` and work in robot poses; scans stay in the sensor frame.
 
 `run_episode` returns an `EpisodeResult` (`corridor_env.episode`: the per-step `Trace`,
 the scores and the JSON / CARMEN / TUM files); `corridor_env.episode_plots` draws it and
@@ -29,17 +35,17 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import shapely
-from numpy.typing import NDArray
 
 from corridor_env.config import build, require_non_negative
 from corridor_env.episode import STAGES, EpisodeResult, Trace
 from corridor_env.episode_plots import animate_episode, plot_episode
 from corridor_env.geometry import Pose2D
 from corridor_env.loop_cli import build_parser, main
+from corridor_env.platform import Body, Platform, PlatformFault, Task, make_platform
+from corridor_env.recorder import Recorder
 
-__all__ = ["GROUND_TRUTH", "LoopConfig", "Trace", "EpisodeResult", "run_episode", "plot_episode",
-           "animate_episode", "main", "build_parser", "STAGES"]
+__all__ = ["GROUND_TRUTH", "LoopConfig", "Trace", "EpisodeResult", "run_episode", "run_on",
+           "plot_episode", "animate_episode", "main", "build_parser", "STAGES"]
 
 GROUND_TRUTH = "ground_truth"
 """The oracle localizer name: the planner is given the true pose (planner comparisons)."""
@@ -62,12 +68,16 @@ class LoopConfig:
     ``success_radius`` [m]: the true final distance to the goal that counts as success
     (None: the planner's goal tolerance plus 0.25 m of localization slack).
     ``render_mode``: None, ``"human"`` or ``"rgb_array"``. ``env_kwargs``: passed to
-    ``gymnasium.make``.
+    ``gymnasium.make``. ``platform``: what the loop drives, by name (``"sim"``, the
+    Gymnasium env; ``"log"``, ``"robot"``, ``"twin"`` from ``hardware``; see
+    `corridor_env.platform.PLATFORMS`), made with ``platform_params``. ``planner=None``
+    runs open loop (no goal: a log replay). ``record``: a CARMEN log path written as the
+    episode runs (flushed after every step; an interrupted run keeps what it recorded).
     """
 
     scenario: str = "straight"
     localizer: str = "split_merge"
-    planner: str = "potential_field"
+    planner: str | None = "potential_field"
     seed: int = 0
     start: tuple[float, float, float] | None = None
     goal: tuple[float, float] | None = None
@@ -80,9 +90,13 @@ class LoopConfig:
     success_radius: float | None = None
     render_mode: str | None = None
     env_kwargs: Mapping[str, Any] = field(default_factory=dict)
+    platform: str = "sim"
+    platform_params: Mapping[str, Any] = field(default_factory=dict)
+    record: str | None = None
 
     def __post_init__(self) -> None:
-        for name in ("localizer_params", "planner_params", "controller_params", "env_kwargs"):
+        for name in ("localizer_params", "planner_params", "controller_params", "env_kwargs",
+                     "platform_params"):
             if not isinstance(getattr(self, name), Mapping):
                 raise ValueError(f"LoopConfig.{name} must be a mapping, got {getattr(self, name)!r}")
         if isinstance(self.seed, bool) or int(self.seed) != self.seed:
@@ -108,150 +122,181 @@ class LoopConfig:
             )
 
 
-def _footprint(length: float, width: float) -> NDArray[np.float64]:
-    hx, hy = 0.5 * length, 0.5 * width
-    return np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
-
-
-def _clearance(world: Any, corners: NDArray[np.float64], pose: Pose2D) -> float:
-    """Distance [m] from the robot's footprint at ``pose`` to the walls and the movers."""
-    body = shapely.Polygon(pose.transform_points(corners))
-    d = float(shapely.distance(world.walls, body))
-    moving = world.moving_segments()
-    if len(moving):
-        d = min(d, float(shapely.distance(shapely.multilinestrings(moving.reshape(-1, 2, 2)), body)))
-    return d
-
-
-def _default_controller_params(u: Any) -> dict[str, float]:
-    rc = u.robot_config
-    return {"track_width": rc.track_width, "max_wheel_speed": rc.max_wheel_speed,
-            "max_wheel_accel": rc.max_wheel_accel, "dt": u.dt}
-
-
 def run_episode(config: LoopConfig | Mapping[str, Any] | None = None, *, env: Any = None,
                 **overrides: Any) -> EpisodeResult:
     """Run one closed-loop episode and return its `EpisodeResult`.
 
     ``config`` (a `LoopConfig` or a mapping) and keyword ``overrides`` set the episode,
-    e.g. ``run_episode(scenario="u_trap", planner="wavefront", seed=3)``. ``env``: an
-    existing ``corridor_env/Corridor-v0`` env to reuse (its scenario is then switched to
-    ``config.scenario`` at reset); otherwise one is made and closed here.
+    e.g. ``run_episode(scenario="u_trap", planner="wavefront", seed=3)``. The platform
+    ``config.platform`` names is made and closed here; for the ``sim`` platform ``env``
+    may be an existing ``corridor_env/Corridor-v0`` env to reuse (its scenario is then
+    switched to ``config.scenario`` at reset).
     """
-    import gymnasium
-
-    import localizers
-    import planners
-    from corridor_env import ENV_ID
-
     cfg = build(LoopConfig, config, **overrides)
-    own_env = env is None
-    if own_env:
-        kwargs = dict(cfg.env_kwargs)
-        if cfg.max_steps is not None:
-            kwargs.setdefault("max_episode_steps", cfg.max_steps)  # the loop's limit rules
-        env = gymnasium.make(ENV_ID, scenario=cfg.scenario, render_mode=cfg.render_mode, **kwargs)
+    platform = make_platform(cfg, env=env)
     try:
-        options: dict[str, Any] = {} if own_env else {"scenario": cfg.scenario}
-        if cfg.start is not None:
-            options["start"] = cfg.start
-        if cfg.goal is not None:
-            options["goal"] = cfg.goal
-        _, info = env.reset(seed=cfg.seed, options=options or None)
-        return _run(cfg, env, info, localizers, planners)
+        return _run(cfg, platform, None)
     finally:
-        if own_env:
-            env.close()
+        platform.close()  # on the hardware platforms this also stops the robot
 
 
-def _make_localizer(cfg: LoopConfig, u: Any, localizers: Any) -> Any:
-    """The configured localizer (its ``laser_mount`` from the env if it has one), or None
-    for the `GROUND_TRUTH` oracle."""
+def run_on(platform: Platform, config: LoopConfig | Mapping[str, Any] | None = None, *,
+           localizer_object: Any = None, **overrides: Any) -> EpisodeResult:
+    """`run_episode` on an open ``platform`` (not closed here). ``localizer_object``: a
+    localizer to use instead of the one the config names (a replay of a given object)."""
+    return _run(build(LoopConfig, config, **overrides), platform, localizer_object)
+
+
+def _make_localizer(cfg: LoopConfig, mount: Pose2D, platform: Platform) -> Any:
+    """The configured localizer (its ``laser_mount`` the platform's first laser mount if it
+    has that field), or None for the `GROUND_TRUTH` oracle."""
+    import localizers
+
     if cfg.localizer == GROUND_TRUTH:
         if cfg.localizer_params:
             raise ValueError(f"the {GROUND_TRUTH!r} oracle takes no localizer_params")
+        if not platform.has_truth:
+            raise ValueError(f"the {GROUND_TRUTH!r} oracle needs ground truth; the "
+                             f"{cfg.platform!r} platform has none")
         return None
     params = dict(cfg.localizer_params)
     cls = localizers.registry.get(cfg.localizer)
     if dataclasses.is_dataclass(cls.Params) and "laser_mount" in {
         f.name for f in dataclasses.fields(cls.Params)
     }:
-        params.setdefault("laser_mount", u.laser.mount)
+        params.setdefault("laser_mount", mount)
     return localizers.make(cfg.localizer, **params)
 
 
-def _run(cfg: LoopConfig, env: Any, info: dict[str, Any], localizers: Any, planners: Any
-         ) -> EpisodeResult:
-    u = env.unwrapped
-    world = u.world
-    start, goal = info["pose"], tuple(float(g) for g in world.goal)
-    rc = u.robot_config
-    planner_params = dict(cfg.planner_params)
-    planner_params.setdefault("laser_mount", u.laser.mount)
-    planner_params.setdefault("robot_radius", math.hypot(rc.length, rc.width) / 2)  # turns clear
-    planner_params.setdefault("goal_tolerance", u.reward_config.goal_tolerance)
-    if cfg.use_map:
-        planner_params.setdefault("walls", world.segments.reshape(-1, 2, 2))
-    planner = planners.make(cfg.planner, **planner_params)
-    localizer = _make_localizer(cfg, u, localizers)
-    controller = planners.Controller(**{**_default_controller_params(u), **cfg.controller_params})
-    corners = _footprint(rc.length, rc.width)
-    success_radius = (cfg.success_radius if cfg.success_radius is not None
-                      else u.reward_config.goal_tolerance + 0.2)
+def _make_planner(cfg: LoopConfig, task: Task, platform: Platform, mount: Pose2D) -> Any:
+    """The configured planner with the platform's defaults, or None without a goal."""
+    import planners
 
-    scan, odom = info["scan"], info["odom_pose"]
+    if task.goal is None:
+        if cfg.planner is not None:
+            raise ValueError(f"the {cfg.platform!r} platform gives no goal: run it with "
+                             "planner=None (open loop)")
+        return None
+    if cfg.planner is None:
+        raise ValueError("a planner is needed to reach the goal; planner=None is for open "
+                         "loop platforms (logs)")
+    params = dict(cfg.planner_params)
+    params.setdefault("laser_mount", mount)
+    params.setdefault("robot_radius", platform.body.radius)  # turns clear
+    params.setdefault("goal_tolerance", task.goal_tolerance)
+    if cfg.use_map:
+        if task.walls is None:
+            raise ValueError(f"use_map: the {cfg.platform!r} platform has no map")
+        params.setdefault("walls", task.walls)
+    return planners.make(cfg.planner, **params)
+
+
+def _controller(cfg: LoopConfig, body: Body) -> Any:
+    import planners
+
+    defaults = {"track_width": body.track_width, "max_wheel_speed": body.max_wheel_speed,
+                "max_wheel_accel": body.max_wheel_accel, "dt": body.dt}
+    return planners.Controller(**{**defaults, **cfg.controller_params})
+
+
+def _run(cfg: LoopConfig, platform: Platform, localizer: Any) -> EpisodeResult:
+    task, reading = platform.reset(cfg.seed, cfg.start, cfg.goal)
+    mount = platform.mounts[0]
+    start, goal = task.start, task.goal
+    planner = _make_planner(cfg, task, platform, mount)
+    if localizer is None:
+        localizer = _make_localizer(cfg, mount, platform)
+    controller = _controller(cfg, platform.body)
+    truth_of = _truth_reader(platform.has_truth)
+    success_radius = (cfg.success_radius if cfg.success_radius is not None
+                      else task.goal_tolerance + 0.2)
+    recorder = None if cfg.record is None else Recorder(cfg.record, platform.mounts, cfg)
+
+    scan, odom = reading.scans[0], reading.odom
     if localizer is not None:
         localizer.reset(scan, pose=start)
-    planner.reset(goal)
-    estimate, ok = start, True
+    if planner is not None:
+        planner.reset(goal)
+    estimate, ok, reason = start, True, ""
     rows: list[tuple] = []
     zero_times = (0.0, 0.0, 0.0, 0.0)
+    extra = platform.stages
 
     def record(command: tuple[float, float], stuck: bool, wheels: tuple[float, float],
                times: tuple[float, float, float, float]) -> None:
-        rows.append((info["sim_time"], info["pose"].as_array(), estimate.as_array(),
-                     info["odom_pose"].as_array(), ok, np.asarray(info["scan"].ranges),
-                     command, stuck, wheels, bool(info["collision"]),
-                     _clearance(world, corners, info["pose"]), times))
+        pose, collision, clearance = truth_of(reading)
+        rows.append((reading.time, pose, estimate.as_array(), reading.odom.as_array(), ok,
+                     reason, np.asarray(reading.scans[0].ranges), command, stuck, wheels, collision,
+                     clearance, times, tuple(reading.timing.get(s, 0.0) for s in extra)))
+        if recorder is not None:
+            recorder.write(reading, estimate)
 
-    record((0.0, 0.0), False, (0.0, 0.0), zero_times)
-    limit = cfg.max_steps if cfg.max_steps is not None else 10**9
-    outcome, stuck_reason, reached_at = "time limit", "", None
-    for _ in range(limit):
-        t0 = time.perf_counter()
-        cmd = planner.plan(estimate, scan)
-        t1 = time.perf_counter()
-        if cmd.reached:
-            outcome, reached_at = "reached", info["sim_time"]
-            break
-        if cmd.stuck and cfg.stop_on_stuck:
-            outcome, stuck_reason = "stuck", cmd.reason
-            break
-        left, right = controller.command(estimate, cmd)
-        t2 = time.perf_counter()
-        _, _, terminated, truncated, info = env.step(np.array([left, right], dtype=np.float32))
-        t3 = time.perf_counter()
-        scan, previous_odom, odom = info["scan"], odom, info["odom_pose"]
-        if localizer is None:
-            estimate, ok = info["pose"], True
+    outcome, stuck_reason, fault, reached_at = "time limit", "", "", None
+    try:
+        record((0.0, 0.0), False, (0.0, 0.0), zero_times)
+        limit = cfg.max_steps if cfg.max_steps is not None else 10**9
+        for _ in range(limit):
+            if reading.ended:
+                outcome = reading.ended
+                break
+            t0 = time.perf_counter()
+            if planner is None:
+                cmd, velocity = None, (0.0, 0.0)
+            else:
+                cmd = planner.plan(estimate, scan)
+                velocity = cmd.velocity
+                if cmd.reached:
+                    outcome, reached_at = "reached", reading.time
+                    break
+                if cmd.stuck and cfg.stop_on_stuck:
+                    outcome, stuck_reason = "stuck", cmd.reason
+                    break
+            t1 = time.perf_counter()
+            left, right = (0.0, 0.0) if cmd is None else controller.command(estimate, cmd)
+            t2 = time.perf_counter()
+            try:
+                reading = platform.step(left, right)
+            except PlatformFault as err:
+                outcome, fault = "fault", str(err)
+                break
+            t3 = time.perf_counter()
+            scan, previous_odom, odom = reading.scans[0], odom, reading.odom
+            if localizer is None:
+                estimate, ok = reading.truth.pose, True
+            else:
+                est = localizer.update(scan, odom=odom.relative_to(previous_odom))
+                estimate, ok, reason = est.pose, est.ok, est.reason
+            t4 = time.perf_counter()
+            record(velocity, False if cmd is None else cmd.stuck, (left, right),
+                   (t4 - t3, t1 - t0, t2 - t1, t3 - t2))
+            truth = reading.truth
+            if truth is not None and truth.collision:
+                outcome = "collision"
+                break
+            if truth is not None and truth.goal_reached:
+                outcome, reached_at = "reached", reading.time
+                break
         else:
-            est = localizer.update(scan, odom=odom.relative_to(previous_odom))
-            estimate, ok = est.pose, est.ok
-        t4 = time.perf_counter()
-        record(cmd.velocity, cmd.stuck, (left, right), (t4 - t3, t1 - t0, t2 - t1, t3 - t2))
-        if info["collision"]:
-            outcome = "collision"
-            break
-        if info["goal_reached"]:
-            outcome, reached_at = "reached", info["sim_time"]
-            break
-        if terminated or truncated:
-            break
-    mount = u.laser.mount
+            if reading.ended:
+                outcome = reading.ended
+    finally:
+        if recorder is not None:
+            recorder.close()
+    refine = getattr(localizer, "refined_trajectory", None)
     return EpisodeResult.from_trace(
-        cfg, Trace.from_rows(rows, scan), outcome=outcome, stuck_reason=stuck_reason,
-        reached_at=reached_at, start=start, goal=goal, success_radius=success_radius,
-        laser_mount=(mount.x, mount.y, mount.theta))
+        cfg, Trace.from_rows(rows, scan, extra), outcome=outcome, stuck_reason=stuck_reason,
+        fault=fault, reached_at=reached_at, start=start, goal=goal,
+        success_radius=success_radius, laser_mount=(mount.x, mount.y, mount.theta),
+        has_truth=platform.has_truth, walls=task.walls,
+        refined=None if refine is None else np.asarray(refine(), dtype=np.float64))
+
+
+def _truth_reader(has_truth: bool) -> Any:
+    """``reading -> (true pose array, collision, clearance)``; NaN poses without truth."""
+    if has_truth:
+        return lambda r: (r.truth.pose.as_array(), r.truth.collision, r.truth.clearance)
+    unknown = np.full(3, np.nan)
+    return lambda r: (unknown, False, math.nan)
 
 
 if __name__ == "__main__":

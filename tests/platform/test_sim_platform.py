@@ -1,0 +1,81 @@
+"""`run_episode` on `SimPlatform` gives the episodes the loop gave before it drove a
+`Platform`, and the platform reports what the env says."""
+
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+import pytest
+
+from corridor_env.geometry import Pose2D
+from corridor_env.loop import run_episode
+from corridor_env.platform import Platform, SimPlatform
+
+SHORT = dict(scenario="straight", start=(1.5, 0.0, 0.0), goal=(9.0, 0.0))
+FIELDS = ("time", "true_pose", "estimate", "odometry", "localizer_ok", "ranges", "command",
+          "stuck", "wheels", "collision", "clearance")
+
+# Digests of the traces that corridor_env.loop gave for these episodes before the loop
+# drove a Platform (commit 4164939), taken with `_digest` below. Floats are rounded to
+# 1e-6 so that a last-bit difference of a vector math routine on another CPU cannot flip
+# a digest; on the recording machine the exact float64 bytes matched as well.
+RECORDED = [
+    (dict(**SHORT, localizer="split_merge", planner="potential_field", seed=3, max_steps=60),
+     "500e100449a52fd6cb8a1cce4eff89284c1b0e001a7a710e452e51a3af1cc641"),
+    (dict(scenario="l_turn", localizer="odometry", planner="wavefront", seed=1, max_steps=120),
+     "a69f4db6afdc7b2d2f205ce3382ea996f29dbf9957b4f855b91b8a9be4d70837"),
+    (dict(**SHORT, localizer="split_merge", planner="potential_field", seed=3),
+     "5ee82e019130a79234332dbf9b859b3b45a1a3d09089c9f23eb1ca4da952cbca"),
+    (dict(scenario="u_trap", localizer="ground_truth", planner="wavefront", seed=0, max_steps=150),
+     "1138ac1c35a085d0680e876fa21a6efeaa5133df50d26bcb66e5f4abfe13ffd9"),
+    (dict(scenario="cluttered", localizer="odometry", planner="potential_field", seed=7,
+          max_steps=80), "2a313630adbdf584c01787c21293d2f410d120ef8b4ad94b707bbf2258ddcecf"),
+]
+
+
+def _digest(result) -> str:
+    h = hashlib.sha256()
+    h.update(f"{result.outcome}|{result.steps}|{result.stuck_reason}".encode())
+    for name in FIELDS:
+        a = np.asarray(getattr(result.trace, name))
+        if a.dtype.kind == "f":
+            a = np.round(a, 6)
+            a = np.where(np.isfinite(a), a, np.nan_to_num(a, nan=-1.0, posinf=-2.0,
+                                                          neginf=-3.0)) + 0.0
+        h.update(name.encode())
+        h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+    return h.hexdigest()
+
+
+@pytest.mark.parametrize("config, digest", RECORDED,
+                         ids=[f"{c['scenario']}-{c['localizer']}-{c['seed']}" for c, _ in RECORDED])
+def test_same_episodes_as_before_the_platform(config, digest):
+    assert _digest(run_episode(**config)) == digest
+
+
+def test_sim_platform_reports_the_env():
+    platform = SimPlatform("straight")
+    try:
+        assert isinstance(platform, Platform) and platform.has_truth
+        assert platform.mounts == (Pose2D(0.25, 0.0, 0.0),)
+        task, first = platform.reset(seed=0, start=(1.5, 0.0, 0.0), goal=(9.0, 0.0))
+        assert task.start.is_close(Pose2D(1.5, 0.0, 0.0)) and task.goal == (9.0, 0.0)
+        assert task.walls.shape[1:] == (2, 2)
+        assert first.time == 0.0 and first.odom == Pose2D() and first.truth.clearance > 0.2
+        reading = platform.step(0.5, 0.5)
+        assert reading.time == pytest.approx(platform.body.dt)
+        assert reading.scans[0].stamp == reading.time and not reading.ended
+        assert reading.truth.pose.x > 1.5 and reading.odom.x > 0.0
+    finally:
+        platform.close()
+
+
+def test_the_env_time_limit_ends_the_reading():
+    platform = SimPlatform("straight", max_episode_steps=2)
+    try:
+        platform.reset(seed=0)
+        assert platform.step(0.0, 0.0).ended == ""
+        assert platform.step(0.0, 0.0).ended == "time limit"
+    finally:
+        platform.close()
