@@ -16,6 +16,7 @@ name or a path.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from collections.abc import Mapping, Sequence
@@ -28,7 +29,9 @@ import shapely
 from shapely.geometry import LineString, MultiLineString, Point, Polygon, box
 from shapely.geometry.base import BaseGeometry
 
+from corridor_env import certify
 from corridor_env.geometry import Pose2D
+from corridor_env.lms200_model import LMS200Config
 
 __all__ = [
     "Scenario",
@@ -39,12 +42,15 @@ __all__ = [
     "available",
     "from_mapping",
     "SCENARIO_DIR",
+    "DEFAULT_LASERS",
 ]
 
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
 
 _TOP_KEYS = {"name", "description", "corridor", "room", "area", "door", "obstacle",
-             "start", "goal", "random_obstacles", "mover"}
+             "start", "goal", "random_obstacles", "mover", "laser"}
+DEFAULT_LASERS = (Pose2D(*LMS200Config().mount),)
+"""One LMS 200 facing forward at the simulated laser's default mount."""
 
 
 @dataclass(frozen=True)
@@ -90,7 +96,12 @@ class RandomObstacles:
 
 @dataclass(frozen=True)
 class Layout:
-    """One episode's world: the walls actually present, the start pose and the goal."""
+    """One episode's world: the walls actually present, the start pose and the goal.
+
+    ``certified``: `corridor_env.certify` found the draw solvable for the robot's
+    footprint (False only when the check was switched off). ``redraws``: unsolvable draws
+    thrown away before this one.
+    """
 
     free_space: BaseGeometry
     walls: MultiLineString
@@ -98,6 +109,8 @@ class Layout:
     goal: tuple[float, float]
     movers: tuple[MoverSpec, ...]
     obstacles: tuple[Polygon, ...]
+    certified: bool = False
+    redraws: int = 0
 
     def segments(self) -> np.ndarray:
         """The walls as an (M, 4) array of segments [ax, ay, bx, by] [m]."""
@@ -109,7 +122,9 @@ class Scenario:
     """A validated scenario: nominal free space, walls (shapely), start and goal.
 
     ``start_jitter`` = (dx, dy, dtheta) and ``goal_jitter`` = (dx, dy) are uniform
-    half-widths [m, rad] of the per-episode draws.
+    half-widths [m, rad] of the per-episode draws. ``lasers``: the mounts (x [m], y [m],
+    theta [rad] on the robot) of the scenario's LMS 200 scanners, from the file's
+    ``[[laser]] mount = [x, y, theta]`` tables (default: one facing forward).
     """
 
     name: str
@@ -123,6 +138,7 @@ class Scenario:
     goal_jitter: tuple[float, float] = (0.0, 0.0)
     random_obstacles: RandomObstacles | None = None
     movers: tuple[MoverSpec, ...] = ()
+    lasers: tuple[Pose2D, ...] = DEFAULT_LASERS
 
     @property
     def bounds(self) -> tuple[float, float, float, float]:
@@ -152,11 +168,48 @@ class Scenario:
         rng: np.random.Generator | None,
         start: Pose2D | None = None,
         goal: Sequence[float] | None = None,
+        *,
+        turning_radius: float = certify.DEFAULT_TURNING_RADIUS,
+        half_width: float = certify.DEFAULT_HALF_WIDTH,
+        check: bool = True,
     ) -> Layout:
         """Draw one episode's layout with ``rng`` (None: the nominal layout, no draws).
 
-        ``start``/``goal`` override the drawn ones; they must lie in free space.
+        ``start``/``goal`` override the drawn ones; they must lie in free space. With
+        ``check`` the draw is certified solvable for a robot turning in a disc of
+        ``turning_radius`` [m] with a body ``2 * half_width`` [m] wide
+        (`corridor_env.certify`); an unsolvable draw is redrawn from ``rng`` (the count is
+        ``Layout.redraws``), and after ``certify.MAX_REDRAWS`` of them (or at once, when
+        nothing is drawn) a ``ValueError`` names the scenario file and the reason.
         """
+        region = self._eroded(turning_radius) if check else None
+        for redraws in range(certify.MAX_REDRAWS + 1):
+            layout = self._draw(rng, start, goal)
+            if not check:
+                return layout
+            free = layout.free_space
+            space = region if not layout.obstacles else region.difference(
+                shapely.unary_union(layout.obstacles).buffer(turning_radius, quad_segs=4))
+            verdict = certify.certify(free, (layout.start.x, layout.start.y), layout.goal,
+                                      layout.movers, turning_radius, half_width, space)
+            if verdict.solvable:
+                return dataclasses.replace(layout, certified=True, redraws=redraws)
+            if rng is None:
+                break
+        tries = 1 if rng is None else certify.MAX_REDRAWS + 1
+        raise ValueError(f"{self.source}: no solvable episode in {tries} draw(s): "
+                         f"{verdict.reason}")
+
+    def _eroded(self, radius: float) -> BaseGeometry:
+        """The nominal free space eroded by ``radius`` [m], computed once per radius."""
+        cache = self.__dict__.setdefault("_eroded_cache", {})
+        if radius not in cache:
+            cache[radius] = certify.eroded(self.free_space, radius)
+        return cache[radius]
+
+    def _draw(self, rng: np.random.Generator | None, start: Pose2D | None,
+              goal: Sequence[float] | None) -> Layout:
+        """One uncertified draw of start, goal, random boxes and movers' phases."""
         start = self.draw_start(rng) if start is None else start
         goal = self.draw_goal(rng) if goal is None else _point(goal, "goal")
         free = self.free_space
@@ -412,11 +465,16 @@ def from_mapping(data: Mapping[str, Any], source: str = "<scenario>") -> Scenari
         phase = r.number(t, "phase", field, non_negative=True) if "phase" in t else None
         movers.append(MoverSpec(tuple(path), speed, size, phase))  # type: ignore[arg-type]
 
+    lasers = []
+    for i, t in enumerate(r.tables(data, "laser")):
+        r.keys(t, f"laser[{i}]", {"mount"})
+        lasers.append(Pose2D(*r.vector(t, "mount", f"laser[{i}]", 3)))
+
     return Scenario(
         name=name, description=description, source=source, free_space=free,
         walls=_boundary(free), start=Pose2D(sx, sy, sth), goal=goal,  # type: ignore[arg-type]
         start_jitter=start_jitter, goal_jitter=goal_jitter,  # type: ignore[arg-type]
-        random_obstacles=random_obstacles, movers=tuple(movers),
+        random_obstacles=random_obstacles, movers=tuple(movers), lasers=tuple(lasers) or DEFAULT_LASERS,
     )
 
 

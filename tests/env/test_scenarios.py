@@ -1,11 +1,14 @@
 """The scenario library: every built-in loads, validation names file and field, sampling."""
 
+import math
+
 import numpy as np
 import pytest
 import shapely
 
-from corridor_env import scenarios
+from corridor_env import certify, scenarios
 from corridor_env.env import CorridorEnv
+from corridor_env.geometry import Pose2D
 
 REQUIRED = {"straight", "l_turn", "t_junction", "cluttered", "open_doors", "u_trap", "university"}
 MINIMAL = {"corridor": [{"path": [[0, 0], [10, 0]], "width": 2.0}],
@@ -138,3 +141,90 @@ def _to_toml(data):
         else:
             lines.insert(0, f"{key} = {value(v)}")
     return "\n".join(lines) + "\n"
+
+
+# -- certification -------------------------------------------------------------------------
+
+NARROW = {"corridor": [{"path": [[0, 0], [10, 0]], "width": 0.7}],
+          "start": {"pose": [1, 0, 0], "jitter": [0.2, 0.0, 0.0]}, "goal": {"position": [9, 0]}}
+
+
+def _raster_connected(layout, clearance, res=0.05):
+    """An independent check on a raster: the cells at least ``clearance`` [m] from the
+    walls (scipy's distance transform) hold one 8-connected piece that comes within the
+    turning radius of both the start and the goal."""
+    from scipy import ndimage
+
+    xmin, ymin, xmax, ymax = layout.free_space.bounds
+    xs, ys = np.meshgrid(np.arange(xmin, xmax, res) + res / 2, np.arange(ymin, ymax, res) + res / 2)
+    free = shapely.contains_xy(layout.free_space, xs, ys)
+    ok = ndimage.distance_transform_edt(np.pad(free, 1))[1:-1, 1:-1] * res >= clearance
+    labels, _ = ndimage.label(ok, structure=np.ones((3, 3)))
+
+    def near(x, y):
+        disc = np.hypot(xs - x, ys - y) <= certify.DEFAULT_TURNING_RADIUS
+        return set(labels[disc & ok].tolist())
+
+    return bool(near(layout.start.x, layout.start.y) & near(*layout.goal))
+
+
+@pytest.mark.parametrize("name", scenarios.available())
+def test_every_drawn_layout_is_certified_solvable(name):
+    s = scenarios.load(name)
+    for seed in range(3):
+        layout = s.sample(np.random.default_rng(seed))
+        assert layout.certified and layout.redraws >= 0
+        assert _raster_connected(layout, certify.DEFAULT_TURNING_RADIUS - 0.1)
+
+
+def test_unsolvable_clutter_is_redrawn_and_counted():
+    s = scenarios.load("cluttered")
+    rng_seeds = [seed for seed in range(40)
+                 if s.sample(np.random.default_rng(seed)).redraws > 0]
+    assert rng_seeds, "some cluttered draws close the corridor for the 0.39 m turning disc"
+    seed = rng_seeds[0]
+    raw = s._draw(np.random.default_rng(seed), None, None)  # the first, rejected draw
+    r = certify.DEFAULT_TURNING_RADIUS
+    assert not certify.certify(raw.free_space, (raw.start.x, raw.start.y), raw.goal,
+                               raw.movers, r).solvable
+    assert not _raster_connected(raw, r + 0.1)
+    kept = s.sample(np.random.default_rng(seed))
+    assert kept.certified and _raster_connected(kept, r - 0.1)
+    assert kept == s.sample(np.random.default_rng(seed))  # determinism
+
+
+def test_a_too_narrow_scenario_file_is_rejected_naming_the_file(tmp_path):
+    path = tmp_path / "narrow.toml"
+    path.write_text(_to_toml(NARROW))
+    s = scenarios.load(path)  # the robot's 0.5 m box fits the 0.7 m corridor ...
+    with pytest.raises(ValueError, match=r"narrow\.toml: no solvable episode in 51 draw\(s\).*"
+                                         r"turning radius"):
+        s.sample(np.random.default_rng(0))  # ... but its 0.78 m turning disc does not
+    with pytest.raises(ValueError, match="narrow.toml"):
+        CorridorEnv(scenario=path).reset(seed=0)
+    assert not s.sample(np.random.default_rng(0), check=False).certified
+
+
+def test_a_person_walking_a_single_lane_blocks_it_permanently():
+    lane = {"corridor": [{"path": [[0, 0], [10, 0]], "width": 1.4}],
+            "start": {"pose": [1, 0, 0]}, "goal": {"position": [9, 0]}}
+    walking = scenarios.from_mapping({**lane, "mover": [{"path": [[2, 0], [8, 0]]}]}, "lane.toml")
+    with pytest.raises(ValueError, match="lane.toml.*mover\\[0\\] blocks the only passage along"):
+        walking.sample(None)
+    crossing = scenarios.from_mapping(
+        {**lane, "room": [{"min": [4, 0], "max": [6, 3]}],
+         "mover": [{"path": [[5, -0.2], [5, 2.5]]}]}, "door.toml")
+    assert crossing.sample(None).certified  # it blocks only while in the lane
+    standing = scenarios.from_mapping(
+        {**lane, "mover": [{"path": [[2, 0], [8, 0]], "speed": 0.0, "phase": 2.0}]}, "stand.toml")
+    with pytest.raises(ValueError, match="where it stands"):
+        standing.sample(None)
+
+
+def test_laser_mounts_are_read_from_the_file():
+    assert scenarios.from_mapping(MINIMAL).lasers == scenarios.DEFAULT_LASERS
+    two = scenarios.from_mapping({**MINIMAL, "laser": [{"mount": [0.25, 0, 0]},
+                                                      {"mount": [-0.25, 0, math.pi]}]})
+    assert two.lasers == (Pose2D(0.25, 0, 0), Pose2D(-0.25, 0, math.pi))
+    with pytest.raises(ValueError, match="laser\\[0\\].mount"):
+        scenarios.from_mapping({**MINIMAL, "laser": [{"mount": [0.25, 0]}]}, "m.toml")
