@@ -10,6 +10,10 @@ import argparse
 import importlib
 import sys
 
+from corridor_env.cli import ArgumentParser, add_version, run_cli
+
+PROG = "python -m benchmarks"
+
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "localizers": ("benchmarks.localizer_suite", "compare the localizers on simulated suites"),
     "real": ("benchmarks.real_data", "replay a recorded CARMEN log and score it on relations"),
@@ -22,7 +26,8 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__)
+    parser = ArgumentParser(prog=PROG, description=__doc__)
+    add_version(parser)
     sub = parser.add_subparsers(dest="command", required=True, metavar="SUBCOMMAND")
     for name, (module_name, help_text) in SUBCOMMANDS.items():
         module = importlib.import_module(module_name)
@@ -34,8 +39,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run a subcommand; a user's mistake is one line on stderr and exit status 2."""
     args = build_parser().parse_args(argv)
-    return int(args._module.run(args) or 0)
+    return run_cli(f"{PROG} {args.command}", lambda: args._module.run(args))
 
 
 if __name__ == "__main__":

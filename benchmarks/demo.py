@@ -34,6 +34,7 @@ from benchmarks.options import add_common_arguments, common_options
 from benchmarks.report import Column, format_table
 from benchmarks.sweep import run_check, run_sweep
 from corridor_env import scenarios
+from corridor_env.cli import localizer_name, planner_name, scenario_spec
 
 __all__ = ["add_arguments", "run"]
 
@@ -55,11 +56,11 @@ EPISODE_COLUMNS = [
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_common_arguments(parser, "demo")
-    parser.add_argument("--scenario", default="l_turn", metavar="NAME",
+    parser.add_argument("--scenario", default="l_turn", metavar="NAME", type=scenario_spec,
                         help="scenario of the closed-loop episode (default: %(default)s)")
-    parser.add_argument("--localizer", default="split_merge", metavar="NAME",
+    parser.add_argument("--localizer", default="split_merge", metavar="NAME", type=localizer_name,
                         help="localizer driving the episode (default: %(default)s)")
-    parser.add_argument("--planner", default="wavefront", metavar="NAME",
+    parser.add_argument("--planner", default="wavefront", metavar="NAME", type=planner_name,
                         help="planner of the episode (default: %(default)s; the thesis's "
                              "potential_field gets stuck at corners)")
 

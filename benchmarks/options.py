@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from benchmarks.parallel import BACKENDS
+from corridor_env.cli import non_negative_int, positive_int
 
 __all__ = ["CommonOptions", "add_common_arguments", "common_options", "default_jobs"]
 
@@ -65,7 +66,7 @@ def add_common_arguments(parser: argparse.ArgumentParser, name: str) -> None:
                             "(default: %(default)s); a rerun resumes what is missing (records "
                             "are reused by configuration and package version: after changing "
                             "code, use a fresh DIR)")
-    group.add_argument("--jobs", type=int, default=default_jobs(), metavar="N",
+    group.add_argument("--jobs", type=positive_int, default=default_jobs(), metavar="N",
                        help="parallel workers (default: the CPUs available, %(default)s)")
     group.add_argument("--backend", choices=BACKENDS, default="local",
                        help="local processes (default) or a Ray cluster")
@@ -75,7 +76,7 @@ def add_common_arguments(parser: argparse.ArgumentParser, name: str) -> None:
     group.add_argument("--check", type=Path, default=None, metavar="DIR",
                        help="re-run a sample of the records in DIR and confirm identical "
                             "results, instead of running the suite")
-    group.add_argument("--check-sample", type=int, default=5, metavar="N",
+    group.add_argument("--check-sample", type=non_negative_int, default=5, metavar="N",
                        help="records to re-run with --check (0: all; default: %(default)s)")
 
 

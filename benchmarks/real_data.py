@@ -243,6 +243,15 @@ def _plot(path: Path, records: list[dict[str, Any]]) -> None:
     fig.savefig(path, dpi=120)
 
 
+def _check_inputs(log_path: Path, relations_path: Path) -> None:
+    """Read the log and the relations once before any work, so that a corrupt or empty
+    file fails at once with one line naming it (and the line)."""
+    log = read_carmen(log_path)
+    if len(log.laser) < 2:
+        raise ValueError(f"--log {log_path}: {len(log.laser)} laser scans; a replay needs 2 or more")
+    read_relations(relations_path)
+
+
 def run(args: argparse.Namespace) -> int:
     opts = common_options(args)
     if opts.check:
@@ -250,6 +259,7 @@ def run(args: argparse.Namespace) -> int:
     for what, path in (("--log", args.log), ("--relations", args.relations)):
         if not Path(path).is_file():
             raise ValueError(f"{what} {path}: no such file")
+    _check_inputs(args.log, args.relations)
     specs = args.localizers or [*localizers.available(), *ICP_VARIANTS]
     usable = []
     for spec in specs:

@@ -5,7 +5,7 @@ collisions, clearance, localization error, median time per stage). Scores that n
 ground truth are None when the platform had none (a log, the real robot). The result saves as
 JSON, as a CARMEN log (odometry and laser, the estimate as the laser pose) and as TUM
 trajectory files (``timestamp x y z qx qy qz qw``, readable by evo); every writer
-refuses to overwrite an existing file.
+refuses to overwrite an existing file unless given ``overwrite=True``.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from corridor_env.geometry import Pose2D, Scan
 if TYPE_CHECKING:
     from corridor_env.loop import LoopConfig
 
-__all__ = ["STAGES", "Trace", "EpisodeResult", "new_path"]
+__all__ = ["STAGES", "Trace", "EpisodeResult", "new_path", "saved_paths"]
 
 STAGES = ("localize", "plan", "control", "step")
 """The closed loop's stages, in the column order of `Trace.stage_time`."""
@@ -207,14 +207,17 @@ class EpisodeResult:
         out["config"] = json.loads(json.dumps(asdict(self.config), default=str))
         return out
 
-    def save_json(self, path: str | os.PathLike[str], with_trace: bool = True) -> Path:
-        """Write the summary (and the trace) as JSON; refuses to overwrite an existing file."""
+    def save_json(self, path: str | os.PathLike[str], with_trace: bool = True,
+                  overwrite: bool = False) -> Path:
+        """Write the summary (and the trace) as JSON; an existing file is refused unless
+        ``overwrite``."""
         data = self.summary()
         if with_trace:
             data["trace"] = self.trace.as_dict()
-        return _write_new(path, json.dumps(data, indent=1, allow_nan=False) + "\n")
+        return _write_new(path, json.dumps(data, indent=1, allow_nan=False) + "\n", overwrite)
 
-    def save_tum(self, path: str | os.PathLike[str], which: str = "estimate") -> Path:
+    def save_tum(self, path: str | os.PathLike[str], which: str = "estimate",
+                 overwrite: bool = False) -> Path:
         """A TUM trajectory file (``timestamp x y z qx qy qz qw`` per line) of the
         ``"estimate"``, ``"true"`` pose or ``"odometry"``; readable by ``evo_ape tum``."""
         poses = {"estimate": self.trace.estimate, "true": self.trace.true_pose,
@@ -228,15 +231,16 @@ class EpisodeResult:
             f"{math.cos(th / 2):.9f}"
             for t, (x, y, th) in zip(self.trace.time, poses, strict=True)
         ]
-        return _write_new(path, "\n".join(lines) + "\n")
+        return _write_new(path, "\n".join(lines) + "\n", overwrite)
 
-    def save_carmen(self, path: str | os.PathLike[str]) -> Path:
+    def save_carmen(self, path: str | os.PathLike[str], overwrite: bool = False) -> Path:
         """A CARMEN log: an ODOM and a FLASER line per step (the odometry pose as the
         odometry fields, the localizer's estimate as the laser pose)."""
         from hardware.logs import CarmenWriter  # lazy: corridor_env never imports hardware
 
         tr = self.trace
-        with CarmenWriter(path, host="corridor_env", start_stamp=float(tr.time[0])) as writer:
+        with CarmenWriter(path, host="corridor_env", start_stamp=float(tr.time[0]),
+                          overwrite=overwrite) as writer:
             writer.write_comment(
                 f"corridor_env.loop scenario={self.config.scenario} localizer="
                 f"{self.config.localizer} planner={self.config.planner} seed={self.config.seed}"
@@ -247,18 +251,24 @@ class EpisodeResult:
                 writer.write_laser(tr.scan(k), odom, laser_pose=Pose2D.from_array(tr.estimate[k]))
         return Path(path)
 
-    def save_all(self, folder: str | os.PathLike[str], stem: str = "episode") -> list[Path]:
+    def save_all(self, folder: str | os.PathLike[str], stem: str = "episode",
+                 overwrite: bool = False) -> list[Path]:
         """JSON, CARMEN log and TUM files (estimate, and truth where there is one) into
-        ``folder``."""
+        ``folder``; if any of them exists, nothing is written unless ``overwrite``."""
         out = Path(folder)
+        paths = saved_paths(out, stem)
+        if not self.has_truth:
+            paths = paths[:3]
+        for p in paths:
+            new_path(p, overwrite)  # check them all before writing any
         out.mkdir(parents=True, exist_ok=True)
         saved = [
-            self.save_json(out / f"{stem}.json"),
-            self.save_carmen(out / f"{stem}.clf"),
-            self.save_tum(out / f"{stem}_estimate.tum", "estimate"),
+            self.save_json(paths[0], overwrite=overwrite),
+            self.save_carmen(paths[1], overwrite=overwrite),
+            self.save_tum(paths[2], "estimate", overwrite=overwrite),
         ]
         if self.has_truth:
-            saved.append(self.save_tum(out / f"{stem}_true.tum", "true"))
+            saved.append(self.save_tum(paths[3], "true", overwrite=overwrite))
         return saved
 
 
@@ -285,17 +295,28 @@ def _truth_scores(tr: Trace, goal: tuple[float, float] | None, success_radius: f
     }
 
 
-def new_path(path: str | os.PathLike[str]) -> Path:
-    """``path`` as a Path; ValueError if a file is already there (nothing is overwritten)."""
+def saved_paths(folder: str | os.PathLike[str], stem: str = "episode") -> list[Path]:
+    """The files `EpisodeResult.save_all` writes: JSON, CARMEN log, TUM estimate and truth."""
+    out = Path(folder)
+    return [out / f"{stem}.json", out / f"{stem}.clf", out / f"{stem}_estimate.tum",
+            out / f"{stem}_true.tum"]
+
+
+def new_path(path: str | os.PathLike[str], overwrite: bool = False) -> Path:
+    """``path`` as a Path; ValueError if a file is already there, unless ``overwrite``."""
     p = Path(path)
-    if p.exists():
-        raise ValueError(f"{p} exists; refusing to overwrite it")
+    if p.exists() and not overwrite:
+        raise ValueError(f"{p} exists; refusing to overwrite it (allow it with overwrite / "
+                         f"--overwrite)")
+    if p.is_dir():
+        raise ValueError(f"{p} is a folder, not a file")
     return p
 
 
-def _write_new(path: str | os.PathLike[str], text: str) -> Path:
-    """Write ``text`` to the new file ``path`` (via a ``.part`` file, then renamed)."""
-    p = new_path(path)
+def _write_new(path: str | os.PathLike[str], text: str, overwrite: bool = False) -> Path:
+    """Write ``text`` to the file ``path`` (via a ``.part`` file, then renamed); an existing
+    file is refused unless ``overwrite``."""
+    p = new_path(path, overwrite)
     tmp = p.with_name(p.name + ".part")
     tmp.write_text(text)
     os.replace(tmp, p)

@@ -42,21 +42,24 @@ def _episode_axes(result: EpisodeResult) -> tuple[Any, Any]:
     return fig, ax
 
 
-def plot_episode(result: EpisodeResult, path: str | os.PathLike[str]) -> Path:
-    """Save a PNG of the episode: the walls, the true and estimated paths, start and goal."""
-    p = new_path(path)
+def plot_episode(result: EpisodeResult, path: str | os.PathLike[str],
+                 overwrite: bool = False) -> Path:
+    """Save a PNG of the episode: the walls, the true and estimated paths, start and goal;
+    an existing file is refused unless ``overwrite``."""
+    p = new_path(path, overwrite)
     fig, _ = _episode_axes(result)
     fig.savefig(p, dpi=120)
     return p
 
 
 def animate_episode(result: EpisodeResult, path: str | os.PathLike[str], every: int = 5,
-                    fps: int = 10) -> Path:
+                    fps: int = 10, overwrite: bool = False) -> Path:
     """Save an animated GIF (matplotlib + Pillow): the robot's true pose, its estimate and
-    the laser returns (drawn from the true pose), one frame per ``every`` steps."""
+    the laser returns (drawn from the true pose), one frame per ``every`` steps; an
+    existing file is refused unless ``overwrite``."""
     from matplotlib.animation import FuncAnimation, PillowWriter
 
-    p = new_path(path)
+    p = new_path(path, overwrite)
     if every < 1:
         raise ValueError(f"animate_episode every must be >= 1, got {every}")
     fig, ax = _episode_axes(result)

@@ -5,10 +5,23 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 from typing import Any
 
+from corridor_env.cli import (
+    ArgumentParser,
+    add_version,
+    non_negative_int,
+    planner_name,
+    positive_int,
+    run_cli,
+    scenario_spec,
+)
+from corridor_env.episode import new_path, saved_paths
 from corridor_env.episode_plots import animate_episode, plot_episode
 from corridor_env.platform import PlatformFault
+
+PROG = "python -m corridor_env.loop"
 
 __all__ = ["build_parser", "main"]
 
@@ -27,19 +40,26 @@ def _parse_params(values: list[str], what: str) -> dict[str, Any]:
     return out
 
 
+def _planner(text: str) -> str:
+    """A planner name, or ``none`` (open loop)."""
+    return text if text == "none" else planner_name(text)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``python -m corridor_env.loop`` command line."""
-    p = argparse.ArgumentParser(prog="python -m corridor_env.loop",
-                                description="Run one closed-loop episode (localize, plan, "
-                                            "control, step) and report it.")
-    p.add_argument("--scenario", default="straight", help="built-in scenario name or TOML path")
-    p.add_argument("--localizer", default="split_merge")
-    p.add_argument("--planner", default="potential_field",
+    p = ArgumentParser(prog=PROG, description="Run one closed-loop episode (localize, plan, "
+                                              "control, step) and report it.")
+    add_version(p)
+    p.add_argument("--scenario", default="straight", type=scenario_spec,
+                   help="built-in scenario name or TOML path")
+    p.add_argument("--localizer", default="split_merge",
+                   help="localizer name, or ground_truth (the planner gets the true pose)")
+    p.add_argument("--planner", default="potential_field", type=_planner,
                    help="planner name, or 'none' to run open loop (a log)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=non_negative_int, default=0)
     p.add_argument("--goal", type=float, nargs=2, metavar=("X", "Y"), help="world goal [m]")
     p.add_argument("--use-map", action="store_true", help="give the scenario walls to the planner")
-    p.add_argument("--max-steps", type=int)
+    p.add_argument("--max-steps", type=positive_int)
     p.add_argument("--planner-param", action="append", default=[], metavar="NAME=VALUE")
     p.add_argument("--localizer-param", action="append", default=[], metavar="NAME=VALUE")
     p.add_argument("--platform", default="sim",
@@ -53,38 +73,54 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--animate", metavar="GIF", help="save an animation of the episode")
     p.add_argument("--out", metavar="DIR",
                    help="save episode.json, episode.clf (CARMEN) and TUM files here")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace existing --plot, --animate and --out files (default: refuse)")
     return p
+
+
+def _check_outputs(args: argparse.Namespace) -> None:
+    """Refuse existing outputs (without --overwrite) before the episode runs."""
+    files = [Path(f) for f in (args.plot, args.animate) if f]
+    if args.out:
+        files += saved_paths(args.out)
+    for f in files:
+        new_path(f, args.overwrite)
+    if args.record:
+        new_path(args.record)  # the recorder never replaces a log
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run one episode from the command line; exit status 0 on success, 1 on failure,
-    2 on bad input."""
+    2 on bad input (one line on stderr, checked before the episode runs)."""
+    args = build_parser().parse_args(argv)
+    return run_cli(PROG, lambda: _main(args))
+
+
+def _main(args: argparse.Namespace) -> int:
     # lazy: corridor_env.loop re-exports this main, so it cannot be imported at the top
     from corridor_env.loop import run_episode
 
-    args = build_parser().parse_args(argv)
+    planner_params = _parse_params(args.planner_param, "--planner-param")
+    localizer_params = _parse_params(args.localizer_param, "--localizer-param")
+    platform_params = _parse_params(args.platform_param, "--platform-param")
+    _check_outputs(args)
     try:
         result = run_episode(
             scenario=args.scenario, localizer=args.localizer,
             planner=None if args.planner == "none" else args.planner,
             seed=args.seed, goal=args.goal, use_map=args.use_map, max_steps=args.max_steps,
-            planner_params=_parse_params(args.planner_param, "--planner-param"),
-            localizer_params=_parse_params(args.localizer_param, "--localizer-param"),
+            planner_params=planner_params, localizer_params=localizer_params,
             render_mode="human" if args.render else None, platform=args.platform,
-            platform_params=_parse_params(args.platform_param, "--platform-param"),
-            record=args.record,
+            platform_params=platform_params, record=args.record,
         )
-        saved = result.save_all(args.out) if args.out else []
-        if args.plot:
-            saved.append(plot_episode(result, args.plot))
-        if args.animate:
-            saved.append(animate_episode(result, args.animate))
-    except ValueError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
     except PlatformFault as err:  # the platform could not start (no bus, no laser)
-        print(f"error: {err}", file=sys.stderr)
+        print(f"{PROG}: error: {err}", file=sys.stderr)
         return 1
+    saved = result.save_all(args.out, overwrite=args.overwrite) if args.out else []
+    if args.plot:
+        saved.append(plot_episode(result, args.plot, overwrite=args.overwrite))
+    if args.animate:
+        saved.append(animate_episode(result, args.animate, overwrite=args.overwrite))
     summary = result.summary()
     summary.pop("config")
     for key, value in summary.items():

@@ -418,9 +418,13 @@ def parse_carmen(data: bytes | str, source: str = "<string>") -> CarmenLog:
 
 
 def read_carmen(path: str | os.PathLike[str]) -> CarmenLog:
-    """Read a CARMEN log file (the Intel log's 16 MB in well under 2 s)."""
+    """Read a CARMEN log file (the Intel log's 16 MB in well under 2 s); ValueError naming
+    the file (and the line) for a corrupt one or one with no ODOM or laser line."""
     data, name = _text_of(path)
-    return parse_carmen(data, source=name)
+    log = parse_carmen(data, source=name)
+    if not (len(log.odom) or len(log.laser) or len(log.rear_laser)):
+        raise ValueError(f"{name}: no ODOM or laser line: an empty or non-CARMEN file")
+    return log
 
 
 # -- writing ------------------------------------------------------------------------------

@@ -11,13 +11,22 @@ from dataclasses import dataclass
 
 from corridor_env.geometry import Pose2D, Scan
 from localizers.base import Estimate, Localizer
+from localizers.mounting import as_mount
 
 __all__ = ["OdometryLocalizer", "OdometryParams"]
 
 
 @dataclass(frozen=True)
 class OdometryParams:
-    """Dead reckoning has no parameters; the dataclass makes unknown ones an error."""
+    """``laser_mount``: the scanner's pose on the robot (Pose2D or (x [m], y [m], theta
+    [rad])), accepted like every localizer's and checked, but unused: dead reckoning
+    composes robot-frame increments onto robot poses and never looks at the scan. Any
+    other parameter is an error."""
+
+    laser_mount: Pose2D = Pose2D()
+
+    def __post_init__(self) -> None:
+        as_mount(self)
 
 
 class OdometryLocalizer(Localizer):

@@ -14,7 +14,19 @@ import sys
 import time
 from collections.abc import Sequence
 
-__all__ = ["main"]
+from corridor_env.cli import (
+    ArgumentParser,
+    add_version,
+    existing_file,
+    non_negative_float,
+    non_negative_int,
+    run_cli,
+    scenario_spec,
+)
+
+__all__ = ["main", "build_parser"]
+
+PROG = "python -m hardware.lms200"
 
 
 def _driver_arguments(parser: argparse.ArgumentParser) -> None:
@@ -24,7 +36,9 @@ def _driver_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--angle", type=int, default=180, choices=(100, 180), help="degrees")
     parser.add_argument("--resolution", type=int, default=100, choices=(25, 50, 100),
                         help="1/100 degree")
-    parser.add_argument("--units", default="mm", choices=("mm", "cm"))
+    parser.add_argument("--units", default="cm", choices=("mm", "cm"),
+                        help="range units: cm (80 m mode, the env's default) or mm (8 m mode); "
+                             "default: %(default)s")
     parser.add_argument("--poll", action="store_true", help="poll with 30h instead of streaming")
 
 
@@ -137,8 +151,9 @@ def _emulate(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m hardware.lms200``."""
-    parser = argparse.ArgumentParser(prog="python -m hardware.lms200", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = ArgumentParser(prog=PROG, description=__doc__,
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_version(parser)
     sub = parser.add_subparsers(dest="command", required=True)
     info = sub.add_parser("info", help="print type, status, variant and baud")
     _driver_arguments(info)
@@ -150,13 +165,14 @@ def build_parser() -> argparse.ArgumentParser:
     rec = sub.add_parser("record", help="stream scans into a CARMEN log (Ctrl-C stops)")
     _driver_arguments(rec)
     rec.add_argument("--out", required=True, help="CARMEN log to write (.clf)")
-    rec.add_argument("--count", type=int, default=0, help="stop after N scans (0: until Ctrl-C)")
+    rec.add_argument("--count", type=non_negative_int, default=0, help="stop after N scans (0: until Ctrl-C)")
     rec.add_argument("--overwrite", action="store_true", help="replace an existing file")
     rec.set_defaults(run=_record)
     emu = sub.add_parser("emulate", help="serve an emulated LMS 200 on a pty or TCP port")
     src = emu.add_mutually_exclusive_group()
-    src.add_argument("--scenario", default="straight", help="scenario name or TOML path")
-    src.add_argument("--log", help="CARMEN log to replay instead of a scenario")
+    src.add_argument("--scenario", default="straight", type=scenario_spec,
+                     help="scenario name or TOML path")
+    src.add_argument("--log", type=existing_file, help="CARMEN log to replay instead of a scenario")
     emu.add_argument("--pose", type=float, nargs=3, metavar=("X", "Y", "THETA"),
                      help="sensor pose in the scenario [m, m, rad] (default: its start)")
     line = emu.add_mutually_exclusive_group()
@@ -166,7 +182,7 @@ def build_parser() -> argparse.ArgumentParser:
                       help="serve RFC 2217 on 127.0.0.1:PORT (0: any free port), baud tracked")
     emu.add_argument("--time-scale", type=float, default=1.0,
                      help="device seconds per wall second (1: real baud pacing)")
-    emu.add_argument("--duration", type=float, default=0.0, help="seconds to serve (0: until Ctrl-C)")
+    emu.add_argument("--duration", type=non_negative_float, default=0.0, help="seconds to serve (0: until Ctrl-C)")
     emu.add_argument("--bit-errors", type=float, default=0.0, help="bit-error chance per byte")
     emu.add_argument("--drops", type=float, default=0.0, help="chance per byte of being lost")
     emu.add_argument("--cuts", type=float, default=0.0, help="chance per scan of being cut")
@@ -177,17 +193,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit status (1 with a message on device errors)."""
+    """Run the command line; returns the exit status: 2 with one line for a user's mistake
+    (bad option, missing file, existing output), 1 with one line for a device error."""
     args = build_parser().parse_args(argv)
     from hardware.lms200.driver import LMS200Error
 
-    try:
-        return args.run(args)
-    except (LMS200Error, ValueError, FileExistsError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        return 130
+    def run() -> int:
+        try:
+            return args.run(args)
+        except LMS200Error as err:
+            print(f"{PROG} {args.command}: error: {err}", file=sys.stderr)
+            return 1
+
+    return run_cli(f"{PROG} {args.command}", run)
 
 
 if __name__ == "__main__":

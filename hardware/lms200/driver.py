@@ -63,7 +63,10 @@ class DriverConfig:
     """How to run the unit.
 
     ``baud`` target rate; ``angle`` [deg] / ``resolution`` [1/100 deg] the variant;
-    ``units`` 'mm' or 'cm'; ``measuring_mode`` (77h byte 5) or None to keep the unit's;
+    ``units`` 'cm' or 'mm' and ``measuring_mode`` (77h byte 5, None: keep the unit's):
+    the default, cm with mode 00h (13 distance bits), is the env's ``"80m"`` range mode
+    (1 cm steps up to 81.82 m, `corridor_env.lms200_model.RANGE_MODES`); ``units="mm"``
+    with mode 00h is its ``"8m"`` mode (8.182 m);
     ``streaming`` True for mode 24h, False to poll with 30h 01h; ``timeout`` [s] for a
     normal reply, ``mode_timeout`` [s] for 20h, ``config_timeout`` [s] for 77h,
     ``probe_timeout`` [s] per probe during baud search; ``retries`` tries per command;
@@ -77,8 +80,8 @@ class DriverConfig:
     baud: int = 38400
     angle: int = 180
     resolution: int = 100
-    units: str = "mm"
-    measuring_mode: int | None = None
+    units: str = "cm"
+    measuring_mode: int | None = 0x00
     streaming: bool = True
     timeout: float = 1.0
     mode_timeout: float = 3.0

@@ -33,8 +33,9 @@ def world():
 
 @pytest.fixture(scope="module")
 def want(world):
-    """What the device should send: the simulated ranges after mm quantization."""
-    return p.values_to_metres(p.metres_to_values(world(p.Variant().angles, 0.0), "mm"), "mm")
+    """What the device should send: the simulated ranges after cm quantization (the
+    driver's default units, the env's "80m" mode)."""
+    return p.values_to_metres(p.metres_to_values(world(p.Variant().angles, 0.0), "cm"), "cm")
 
 
 @pytest.fixture
@@ -47,7 +48,7 @@ def test_info_prints_type_status_variant_baud(device_url, capsys):
     assert main(["info", "--port", device_url, "--baud", "19200"]) == 0
     out = capsys.readouterr().out
     assert "LMS200;301063;V02.10" in out and "19200" in out
-    assert "180 deg / 1 deg (181 values), units mm" in out and "device OK" in out
+    assert "180 deg / 1 deg (181 values), units cm" in out and "device OK" in out
 
 
 def test_scan_prints_and_plots(device_url, want, capsys, tmp_path):
@@ -68,7 +69,7 @@ def test_record_writes_a_readable_log(device_url, want, tmp_path):
     assert len(log.laser) == 4 and log.laser.n_beams == 181
     finite = np.isfinite(want)
     np.testing.assert_allclose(log.laser.ranges[:, finite], np.tile(want[finite], (4, 1)), atol=5e-4)
-    assert main(["record", "--port", device_url, "--out", str(out), "--count", "1"]) == 1  # no overwrite
+    assert main(["record", "--port", device_url, "--out", str(out), "--count", "1"]) == 2  # no overwrite
 
 
 def test_interrupted_record_keeps_every_finished_scan(device_url, tmp_path):
@@ -136,7 +137,7 @@ def test_serial_laser_is_a_laser_source(device_url, want):
     try:
         assert isinstance(laser, LaserSource) and laser.mount == Pose2D(0.2, 0.0, 0.0)
         g = laser.geometry
-        assert (g.n_beams, g.range_max) == (181, pytest.approx(8.182))
+        assert (g.n_beams, g.range_max) == (181, pytest.approx(81.82))  # the env's 80 m mode
         scan = laser.measure(None, Pose2D(), 0.0, np.random.default_rng(0))
         np.testing.assert_array_equal(scan.ranges, want)
     finally:
@@ -149,7 +150,7 @@ def test_env_observations_are_the_emulated_ranges(device_url, want, as_string):
     env = gymnasium.make("corridor_env/Corridor-v0", scenario="straight", laser=laser)
     try:
         obs, info = env.reset(seed=0)
-        want = np.where(np.isfinite(want), want, 8.182).astype(np.float32)
+        want = np.where(np.isfinite(want), want, 81.82).astype(np.float32)
         np.testing.assert_array_equal(obs["scan"], want)
         for _ in range(3):
             obs, *_ = env.step(np.array([0.3, 0.3], np.float32))

@@ -23,26 +23,27 @@ from hardware.lms200.emulator import Emulator, EmulatorConfig, world_source
 
 FAST = EmulatorConfig(time_scale=20.0)
 QUICK = {"settle": 0.02, "probe_timeout": 0.15, "timeout": 0.5, "inter_byte_timeout": 0.2}
-STEP_MM = 7
+STEP_CM = 7
 
 
 def counting_source():
-    """Each scan k: beam i reads (1000 + 10 k mod 3000 + 7 i) mm; a corrupted scan breaks it."""
+    """Each scan k: beam i reads (100 + k mod 300 + 7 i) cm (whole cm: the driver's default
+    cm units keep them exactly); a corrupted scan breaks the pattern."""
     state = {"k": 0}
 
     def source(angles, t):
         k = state["k"]
         state["k"] += 1
-        return (1000 + 10 * (k % 300) + STEP_MM * np.arange(angles.size)) / 1000.0
+        return (100 + (k % 300) + STEP_CM * np.arange(angles.size)) / 100.0
 
     return source
 
 
 def assert_intact(scan, n_beams=181):
     assert scan.n_beams == n_beams
-    mm = np.rint(scan.ranges * 1000).astype(int)
-    np.testing.assert_array_equal(np.diff(mm), STEP_MM)
-    assert 1000 <= mm[0] < 4000 and (mm[0] - 1000) % 10 == 0
+    cm = np.rint(scan.ranges * 100).astype(int)
+    np.testing.assert_array_equal(np.diff(cm), STEP_CM)
+    assert 100 <= cm[0] < 400
 
 
 @pytest.mark.parametrize("baud", sorted(p.BAUD_CODES))
@@ -58,7 +59,7 @@ def test_every_baud_streaming_and_polling(baud, streaming):
             assert before - 1.0 < scans[0].stamp and scans[-1].stamp <= time.time()
             for s in scans:
                 assert_intact(s)
-                assert s.range_max == pytest.approx(8.182)
+                assert s.range_max == pytest.approx(81.82)  # the env's "80m" mode
                 assert s.angle_min == pytest.approx(-np.pi / 2)
             assert all(a.stamp < b.stamp for a, b in zip(scans, scans[1:], strict=False))
             assert emu.device.streaming is streaming
@@ -75,8 +76,8 @@ def test_real_pacing_at_38400():
             scans = [lms.read_scan() for _ in range(3)]
         for s in scans:
             assert_intact(s)
-        mm0 = [round(s.ranges[0] * 1000) for s in scans]
-        assert mm0 == sorted(mm0) and len(set(mm0)) == 3  # newest scans, in order
+        cm0 = [round(s.ranges[0] * 100) for s in scans]
+        assert cm0 == sorted(cm0) and len(set(cm0)) == 3  # newest scans, in order
 
 
 def test_tcp_link_and_variants_units():
@@ -88,7 +89,7 @@ def test_tcp_link_and_variants_units():
             assert s.n_beams == 201 and s.angle_min == pytest.approx(-np.radians(50))
             assert s.range_max == pytest.approx(81.82)
             cm = np.rint(s.ranges * 100).astype(int)
-            assert set(np.diff(cm)) <= {0, 1}  # 7 mm steps read in whole centimetres
+            np.testing.assert_array_equal(np.diff(cm), STEP_CM)
             assert emu.device.configuration.units == "cm"
 
 
@@ -250,7 +251,7 @@ def test_log_replay_through_the_device(tmp_path):
     from hardware.logs import CarmenWriter
 
     rng = np.random.default_rng(5)
-    rows = np.round(rng.uniform(0.5, 7.5, (4, 180)), 3)
+    rows = np.round(rng.uniform(0.5, 7.5, (4, 180)), 2)  # whole cm: the default units keep them
     path = tmp_path / "in.clf"
     with CarmenWriter(path) as w:
         for k, r in enumerate(rows):
