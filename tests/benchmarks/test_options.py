@@ -32,9 +32,12 @@ def test_defaults_and_values():
     (["--check-sample", "-1"], "--check-sample"),
     (["--check", "/nonexistent/dir"], "no such folder"),
 ])
-def test_bad_options_name_the_option(argv, match):
-    with pytest.raises(ValueError, match=match):
+def test_bad_options_name_the_option(argv, match, capsys):
+    """Rejected when parsed (argparse's exit 2) or when validated (ValueError), named."""
+    with pytest.raises((ValueError, SystemExit)) as info:
         parse(argv)
+    text = str(info.value) if isinstance(info.value, ValueError) else capsys.readouterr().err
+    assert match in text
 
 
 def test_run_tasks_rejects_bad_backend(tmp_path):
