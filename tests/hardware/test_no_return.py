@@ -44,7 +44,7 @@ def test_driver_default_is_the_envs_80_m_mode(device_url):
 
 
 def test_serial_laser_observation_reads_range_max_like_the_simulated_laser(device_url):
-    laser = hardware.SerialLaser(device_url, **QUICK)
+    laser = hardware.SerialLaser(device_url, mount=Pose2D(0.25, 0.0, 0.0), **QUICK)
     env = gymnasium.make("corridor_env/Corridor-v0", scenario="straight", laser=laser)
     try:
         obs, _ = env.reset(seed=0)
