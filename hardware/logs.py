@@ -7,6 +7,17 @@ comment. Supported messages (layout as in ``../shared/data/real/intel/README.md`
     ODOM   x y theta tv rv accel ipc_stamp host logger_stamp
     FLASER n r_1 .. r_n x y theta odom_x odom_y odom_theta ipc_stamp host logger_stamp
     RLASER (same as FLASER, the rear laser)
+    ROBOTLASER1 type start_angle fov resolution max_range accuracy remission_mode
+                n r_1 .. r_n m i_1 .. i_m laser_x laser_y laser_theta robot_x robot_y
+                robot_theta tv rv forward_safety side_safety turn_axis ipc_stamp host logger_stamp
+    ROBOTLASER2 (same as ROBOTLASER1, the rear laser)
+
+FLASER lines have no beam layout: CARMEN's SICK convention is assumed (`carmen_geometry`).
+ROBOTLASER lines carry theirs (start angle, resolution, maximum range) and their
+remissions (kept as intensities when there is one per reading). A log's front laser is
+its FLASER messages, or its ROBOTLASER1 messages when it has no FLASER (with both, the
+ROBOTLASER1 copies are counted as skipped); the rear laser likewise. Any beam count is
+read; one log keeps one beam count per laser.
 
 Other message types (SYNC, TRUEPOS, NMEA...) are counted in `CarmenLog.skipped` and
 otherwise ignored. Logs need not be in time order (the Intel log is not): every message
@@ -14,10 +25,10 @@ block is sorted by ``ipc_stamp`` (stable). Malformed lines raise `ValueError` na
 file and line. Parsing works on whole blocks of lines with numpy (``np.fromstring``) rather
 than per token, so the 16 MB Intel log reads in a fraction of a second.
 
-Scans come out as `corridor_env.geometry.Scan` with REP-117 values: a reading of
-`NO_RETURN_M` (80 m) or more means no return (``+inf``), a reading <= 0 is ``-inf``.
-Beam ``i`` is at ``-90 deg + i * 1 deg`` (CARMEN's convention for SICK scans; 180 beams
-span -90 .. +89 deg). ``.relations`` files (``t1 t2 x y z roll pitch yaw``) hold the
+Scans come out as `corridor_env.geometry.Scan` with REP-117 values: a reading at or
+above the laser's maximum range (FLASER: `NO_RETURN_M`, 80 m) means no return (``+inf``),
+a reading <= 0 is ``-inf``. FLASER beam ``i`` is at ``-90 deg + i * 1 deg`` (CARMEN's
+convention for SICK scans; 180 beams span -90 .. +89 deg). ``.relations`` files (``t1 t2 x y z roll pitch yaw``) hold the
 ground-truth relative motions of Kuemmerle et al. 2009; see `read_relations`.
 """
 
@@ -27,7 +38,7 @@ import math
 import os
 import warnings
 from collections.abc import Iterator
-from dataclasses import dataclass, field, fields
+from dataclasses import MISSING, dataclass, field, fields
 from pathlib import Path
 from typing import IO, Any, NamedTuple
 
@@ -47,6 +58,8 @@ __all__ = [
     "read_carmen",
     "write_carmen",
     "CarmenWriter",
+    "carmen_geometry",
+    "block_geometry",
     "Relations",
     "parse_relations",
     "read_relations",
@@ -59,6 +72,8 @@ NO_RETURN_M = 80.0
 
 _NO_RETURN_WRITTEN = 81.83  # what CARMEN's SICK driver writes for "no return" (seen in Intel)
 _LASER_NAMES = ("FLASER", "RLASER")
+_ROBOT_LASER_NAMES = ("ROBOTLASER1", "ROBOTLASER2")
+_ROBOT_LASER_TAIL = 12  # laser pose 3, robot pose 3, tv, rv, 2 safety distances, turn axis, stamp
 
 
 def _text_of(source: str | os.PathLike[str] | bytes) -> tuple[bytes, str]:
@@ -90,7 +105,7 @@ class _Block:
     def _empty(cls, **widths: int) -> Any:
         """A block with no messages; ``widths``: the column count of each 2-D field."""
         values: dict[str, Any] = {f.name: np.zeros((0, widths[f.name]) if f.name in widths else 0)
-                                  for f in fields(cls)}
+                                  for f in fields(cls) if f.default is MISSING}
         values.update(host=(), line=np.zeros(0, dtype=np.int64))
         return cls(**values)
 
@@ -101,6 +116,8 @@ class _Block:
             v = getattr(self, f.name)
             if isinstance(v, np.ndarray):
                 values[f.name] = v[index]
+            elif not isinstance(v, tuple):  # block-wide values (a beam layout, None)
+                values[f.name] = v
             else:  # host names: a tuple, indexed like the arrays
                 values[f.name] = tuple(np.asarray(v, dtype=object)[index].tolist())
         return type(self)(**values)
@@ -115,14 +132,18 @@ class _Block:
 
 @dataclass(frozen=True, eq=False)
 class LaserMessages(_Block):
-    """FLASER (or RLASER) messages as columns: the `_Block` columns and
+    """Laser messages as columns: the `_Block` columns and
     ``ranges`` (N, n_beams) [m] as written in the log (no-return codes kept),
-    ``laser_pose`` and ``odom_pose`` (N, 3) [m, m, rad].
+    ``laser_pose`` and ``odom_pose`` (N, 3) [m, m, rad]; ``geometry`` the beam layout
+    (None: CARMEN's FLASER convention for the beam count, `carmen_geometry`) and
+    ``intensities`` (N, n_beams) or None.
     """
 
     ranges: NDArray[np.float64]
     laser_pose: NDArray[np.float64]
     odom_pose: NDArray[np.float64]
+    geometry: ScanGeometry | None = None
+    intensities: NDArray[np.float64] | None = None
 
     @property
     def n_beams(self) -> int:
@@ -241,20 +262,27 @@ def carmen_geometry(n_beams: int) -> ScanGeometry:
                         range_min=0.0, range_max=NO_RETURN_M)
 
 
-def rep117_ranges(raw: NDArray[np.float64]) -> NDArray[np.float64]:
-    """CARMEN readings -> REP-117: >= `NO_RETURN_M` is ``+inf``, <= 0 is ``-inf``."""
+def block_geometry(block: LaserMessages) -> ScanGeometry:
+    """The beam layout of a laser block: its own, or CARMEN's FLASER convention."""
+    return block.geometry if block.geometry is not None else carmen_geometry(block.n_beams)
+
+
+def rep117_ranges(raw: NDArray[np.float64], no_return: float = NO_RETURN_M) -> NDArray[np.float64]:
+    """CARMEN readings -> REP-117: >= ``no_return`` [m] is ``+inf``, <= 0 is ``-inf``
+    (``nan`` stays)."""
     r = np.array(raw, dtype=np.float64)
-    r[r >= NO_RETURN_M] = np.inf
+    r[r >= no_return] = np.inf
     r[r <= 0.0] = -np.inf
     return r
 
 
 def scan_of(block: LaserMessages, i: int) -> Scan:
     """Message ``i`` of a laser block as a REP-117 `Scan` stamped with its ipc time."""
-    g = carmen_geometry(block.n_beams)
-    return Scan(ranges=rep117_ranges(block.ranges[i]), angle_min=g.angle_min,
+    g = block_geometry(block)
+    inten = None if block.intensities is None else block.intensities[i]
+    return Scan(ranges=rep117_ranges(block.ranges[i], g.range_max), angle_min=g.angle_min,
                 angle_increment=g.angle_increment, range_min=g.range_min,
-                range_max=g.range_max, stamp=float(block.stamp[i]))
+                range_max=g.range_max, stamp=float(block.stamp[i]), intensities=inten)
 
 
 class ReplayItem(NamedTuple):
@@ -357,6 +385,48 @@ def _parse_laser(rows: list[tuple[int, bytes]], name: str, source: str) -> Laser
     ).sorted()
 
 
+def _parse_robot_laser(rows: list[tuple[int, bytes]], name: str, source: str) -> LaserMessages:
+    """ROBOTLASER1/2 lines (see the module docstring), one numpy parse per line."""
+    if not rows:
+        return LaserMessages.empty()
+    bodies, trailer = _split_trailers(rows, name, source)
+    tables, header = [], None
+    n_ranges, remissions = -1, True
+    for (line, _), body in zip(rows, bodies, strict=True):
+        tokens = body.split()
+        values = np.array(_floats(tokens, source, line, f"{name} value"), dtype=np.float64)
+        if values.size < 9 or values[7] != int(values[7]) or values[7] < 1:
+            raise _bad(source, line, f"{name} needs type, start_angle, fov, resolution, max_range, "
+                                     "accuracy, remission_mode and a positive reading count")
+        n = int(values[7])
+        m_at = 8 + n
+        m = int(values[m_at]) if values.size > m_at and values[m_at] == int(values[m_at]) else -1
+        if m < 0 or values.size != m_at + 1 + m + _ROBOT_LASER_TAIL:
+            raise _bad(source, line, f"{name} with {n} readings needs {n} ranges, a remission count, "
+                                     f"the remissions and {_ROBOT_LASER_TAIL} values (poses, "
+                                     "velocities, safety distances, turn axis, ipc time) before "
+                                     f"the host, got {values.size} values")
+        if n_ranges < 0:
+            n_ranges, header = n, values[1:5]
+        elif n != n_ranges:
+            raise _bad(source, line, f"{name} reading count changes within the log (first scan "
+                                     f"has {n_ranges}); one log keeps one beam count")
+        remissions &= m == n
+        tables.append(values)
+    start, fov, resolution, max_range = (float(v) for v in header)
+    step = resolution if resolution > 0 else fov / max(n_ranges - 1, 1)
+    geometry = ScanGeometry(n_beams=n_ranges, angle_min=start, angle_increment=step,
+                            range_min=0.0, range_max=max_range if max_range > 0 else NO_RETURN_M)
+    k = n_ranges
+    ranges = np.array([t[8:8 + k] for t in tables])
+    tail = np.array([t[-_ROBOT_LASER_TAIL:] for t in tables])
+    intensities = np.array([t[9 + k:9 + 2 * k] for t in tables]) if remissions else None
+    return LaserMessages(
+        ranges=ranges, laser_pose=tail[:, 0:3].copy(), odom_pose=tail[:, 3:6].copy(),
+        stamp=tail[:, 11].copy(), geometry=geometry, intensities=intensities, **trailer,
+    ).sorted()
+
+
 def _parse_odom(rows: list[tuple[int, bytes]], source: str) -> OdomMessages:
     if not rows:
         return OdomMessages.empty()
@@ -388,7 +458,8 @@ def parse_carmen(data: bytes | str, source: str = "<string>") -> CarmenLog:
     """Parse the text of a CARMEN log (see the module docstring); ``source`` names it in errors."""
     if isinstance(data, str):
         data = data.encode()
-    rows: dict[str, list[tuple[int, bytes]]] = {"ODOM": [], "FLASER": [], "RLASER": []}
+    rows: dict[str, list[tuple[int, bytes]]] = {
+        name: [] for name in ("ODOM", *_LASER_NAMES, *_ROBOT_LASER_NAMES)}
     params: list[Param] = []
     comments: list[str] = []
     skipped: dict[str, int] = {}
@@ -406,10 +477,16 @@ def parse_carmen(data: bytes | str, source: str = "<string>") -> CarmenLog:
             params.append(_parse_param(stripped, source, number))
         else:
             skipped[name] = skipped.get(name, 0) + 1
+    lasers = []
+    for flaser, robot in zip(_LASER_NAMES, _ROBOT_LASER_NAMES, strict=True):
+        if rows[flaser] and rows[robot]:
+            skipped[robot] = len(rows[robot])
+        lasers.append(_parse_laser(rows[flaser], flaser, source) if rows[flaser] or not rows[robot]
+                      else _parse_robot_laser(rows[robot], robot, source))
     return CarmenLog(
-        laser=_parse_laser(rows["FLASER"], "FLASER", source),
+        laser=lasers[0],
         odom=_parse_odom(rows["ODOM"], source),
-        rear_laser=_parse_laser(rows["RLASER"], "RLASER", source),
+        rear_laser=lasers[1],
         params=tuple(params),
         comments=tuple(comments),
         skipped=skipped,
@@ -525,24 +602,49 @@ class CarmenWriter:
                     host: str | None = None) -> None:
         """A FLASER (or, with ``rear``, RLASER) line for ``scan`` with the odometry pose
         ``odom``; ``laser_pose`` defaults to ``odom``, ``stamp`` to ``scan.stamp``."""
+        geometry = ScanGeometry(scan.n_beams, scan.angle_min, scan.angle_increment,
+                                scan.range_min, scan.range_max)
         self.write_ranges(np.asarray(scan.ranges), odom,
-                          scan.stamp if stamp is None else stamp, laser_pose, rear=rear, host=host)
+                          scan.stamp if stamp is None else stamp, laser_pose, rear=rear, host=host,
+                          geometry=geometry, intensities=scan.intensities)
 
     def write_ranges(self, ranges: NDArray[np.float64], odom: Pose2D, stamp: float,
                      laser_pose: Pose2D | None = None, *, rear: bool = False,
-                     host: str | None = None) -> None:
-        """A laser line from raw REP-117 ``ranges`` [m]; see `write_laser`."""
+                     host: str | None = None, geometry: ScanGeometry | None = None,
+                     intensities: NDArray[np.float64] | None = None) -> None:
+        """A laser line from raw REP-117 ``ranges`` [m]; see `write_laser`.
+
+        A FLASER (RLASER) line when ``geometry`` is None or has CARMEN's FLASER beam
+        angles for its beam count; otherwise a ROBOTLASER1 (ROBOTLASER2) line, which
+        keeps the beam layout, the maximum range (also its no-return value) and the
+        ``intensities`` as remissions.
+        """
         r = np.array(ranges, dtype=np.float64)
         if r.ndim != 1 or r.size < 1:
             raise ValueError(f"laser ranges must be a non-empty 1-D array, got shape {r.shape}")
-        r[np.isnan(r) | (r >= NO_RETURN_M)] = _NO_RETURN_WRITTEN
+        flaser = geometry is None or (r.size > 1 and carmen_geometry(r.size).matches(
+            Scan(ranges=r, angle_min=geometry.angle_min, angle_increment=geometry.angle_increment)))
+        no_return = NO_RETURN_M if flaser else geometry.range_max
+        r[np.isnan(r) | (r >= no_return)] = _NO_RETURN_WRITTEN if flaser else no_return
         r[r <= 0.0] = 0.0
         fmt = self._range_format
         readings = " ".join(fmt.format(v) for v in r.tolist())
         lp = odom if laser_pose is None else laser_pose
-        name = _LASER_NAMES[1] if rear else _LASER_NAMES[0]
-        self._line(f"{name} {r.size} {readings} {lp.x:.6f} {lp.y:.6f} {lp.theta:.6f} "
-                   f"{odom.x:.6f} {odom.y:.6f} {odom.theta:.6f} {self._trailer(stamp, host)}")
+        poses = (f"{lp.x:.6f} {lp.y:.6f} {lp.theta:.6f} "
+                 f"{odom.x:.6f} {odom.y:.6f} {odom.theta:.6f}")
+        if flaser:
+            name = _LASER_NAMES[1] if rear else _LASER_NAMES[0]
+            self._line(f"{name} {r.size} {readings} {poses} {self._trailer(stamp, host)}")
+            return
+        g = geometry
+        rem = np.zeros(0) if intensities is None else np.asarray(intensities, dtype=np.float64)
+        if rem.shape not in ((0,), r.shape):
+            raise ValueError(f"intensities must match the ranges' shape {r.shape}, got {rem.shape}")
+        remissions = "".join(f" {v:.6g}" for v in np.nan_to_num(rem).tolist())
+        name = _ROBOT_LASER_NAMES[1] if rear else _ROBOT_LASER_NAMES[0]
+        self._line(f"{name} 0 {g.angle_min!r} {(r.size - 1) * g.angle_increment!r} "
+                   f"{g.angle_increment!r} {g.range_max!r} 0.01 0 {r.size} {readings} "
+                   f"{rem.size}{remissions} {poses} 0 0 0 0 0 {self._trailer(stamp, host)}")
 
 
 def write_carmen(path: str | os.PathLike[str], log: CarmenLog, *, overwrite: bool = False,
@@ -570,9 +672,12 @@ def write_carmen(path: str | os.PathLike[str], log: CarmenLog, *, overwrite: boo
                              o.accel[i], host=o.host[i])
             else:
                 b = log.laser if k == 1 else log.rear_laser
-                w.write_ranges(rep117_ranges(b.ranges[i]), Pose2D.from_array(b.odom_pose[i]),
-                               b.stamp[i], Pose2D.from_array(b.laser_pose[i]), rear=k == 2,
-                               host=b.host[i])
+                g = block_geometry(b)
+                w.write_ranges(rep117_ranges(b.ranges[i], g.range_max),
+                               Pose2D.from_array(b.odom_pose[i]), b.stamp[i],
+                               Pose2D.from_array(b.laser_pose[i]), rear=k == 2, host=b.host[i],
+                               geometry=b.geometry,
+                               intensities=None if b.intensities is None else b.intensities[i])
 
 
 # -- relations ----------------------------------------------------------------------------
@@ -663,7 +768,7 @@ class LogLaser:
         self._block = log.rear_laser if rear else log.laser
         if len(self._block) == 0:
             raise ValueError(f"{log.source} has no {'RLASER' if rear else 'FLASER'} scans")
-        self._geometry = carmen_geometry(self._block.n_beams)
+        self._geometry = block_geometry(self._block)
         self._loop = loop
         self._next = 0
         self.last_log_stamp: float | None = None
