@@ -10,8 +10,14 @@ A SLAM-type localizer that refines its past (``refined_trajectory()``, e.g. ``ic
 is scored on its final trajectory, as the paper scores SLAM output; its online estimates'
 score is shown beside it ("online").
 
-Data: the Intel Research Lab log (recorded by Dirk Haehnel) and its relations, from the
-Freiburg SLAM-evaluation collection (CC BY); cite Kuemmerle et al. 2009 when using them.
+Data: ``--dataset NAME`` (default ``intel``) takes a registered Freiburg SLAM-benchmark
+log and its relations (``intel``, ``aces``, ``fr079``, ``mit-csail``, ``mit-killian``; see
+`benchmarks.datasets`) from a local mirror (``$CORRIDOR_ENV_DATA/<name>/`` or
+``../shared/data/real/<name>/``), the user's cache, or a download with pooch checked by
+sha256; offline with none of them, one line says what to download and where to put it.
+``--log FILE --relations FILE`` scores any CARMEN log instead. The logs and relations come
+from the Freiburg SLAM-evaluation collection (CC BY); cite Kuemmerle et al. 2009 and the
+recording's authors when using them.
 
 A localizer is named as in ``localizers.available()``, optionally with parameters:
 ``icp:submap_scans=20,keyframe_distance_m=0.1`` (values are Python literals).
@@ -30,6 +36,7 @@ from typing import Any
 import numpy as np
 
 import localizers
+from benchmarks.datasets import DATASETS, dataset, locate
 from benchmarks.options import add_common_arguments, common_options
 from benchmarks.records import sha256_file, write_json_atomic
 from benchmarks.relations import SHORT_GAP_S, score_relations
@@ -41,10 +48,7 @@ from hardware.logs import CarmenLog, LaserMessages, Relations, read_carmen, read
 from hardware.platforms import log_mount
 
 __all__ = ["add_arguments", "run", "replay_task", "replay_localizer", "parse_spec",
-           "DEFAULT_DATA", "PAPER_ROWS", "ICP_VARIANTS"]
-
-DEFAULT_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real" / "intel"
-"""The Intel log folder, ``../shared/data/real/intel`` from the repository root."""
+           "PAPER_ROWS", "PAPER_ROWS_BY_DATASET", "ICP_VARIANTS", "data_paths"]
 
 ICP_VARIANTS = (
     "icp:submap_scans=1,keyframe_distance_m=0.0,keyframe_angle_rad=0.0",
@@ -66,6 +70,15 @@ PAPER_ROWS = (
 )
 """Kuemmerle et al. 2009, Intel, absolute translational error [m] (mean, std) as
 reproduced in design section 7."""
+
+PAPER_ROWS_BY_DATASET = {
+    "intel": PAPER_ROWS,
+    "aces": (("paper: scan matching", 0.173, 0.614), ("paper: RBPF (50 particles)", 0.060, None),
+             ("paper: graph mapping", 0.044, None)),
+    "fr079": (("paper: scan matching", 0.258, 0.427), ("paper: RBPF (50 particles)", 0.061, None),
+              ("paper: graph mapping", 0.056, None)),
+}
+"""The paper's rows per registered dataset (design section 7); none for the others."""
 
 
 def parse_spec(spec: str) -> tuple[str, dict[str, Any]]:
@@ -162,10 +175,15 @@ def replay_task(config: dict[str, Any], root: str) -> dict[str, Any]:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_common_arguments(parser, "real")
-    parser.add_argument("--log", type=Path, default=DEFAULT_DATA / "intel.clf",
-                        help="CARMEN log to replay (default: %(default)s)")
-    parser.add_argument("--relations", type=Path, default=DEFAULT_DATA / "intel.relations",
-                        help="ground-truth relations file (default: %(default)s)")
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument("--dataset", choices=tuple(DATASETS), default=None,
+                        help="a registered public log with its relations, from the mirror "
+                             "($CORRIDOR_ENV_DATA or ../shared/data/real), the cache or a "
+                             "download (default: intel, when no --log is given)")
+    source.add_argument("--log", type=Path, default=None,
+                        help="a CARMEN log to replay instead (needs --relations)")
+    parser.add_argument("--relations", type=Path, default=None,
+                        help="ground-truth relations file (default: the dataset's)")
     parser.add_argument("--localizers", nargs="+", default=None, metavar="SPEC",
                         help="localizers to replay, 'name' or 'name:key=value,...' (default: "
                              "every registered one plus " + " and ".join(ICP_VARIANTS) + ")")
@@ -252,14 +270,35 @@ def _check_inputs(log_path: Path, relations_path: Path) -> None:
     read_relations(relations_path)
 
 
+def data_paths(args: argparse.Namespace) -> tuple[Path, Path, tuple]:
+    """The log and relations to score and the paper's rows to print beside them:
+    ``--log`` (with the Intel rows, the log this benchmark was built on) or the
+    ``--dataset`` (default ``intel``), located or fetched (`benchmarks.datasets.locate`);
+    ``--relations`` overrides the dataset's. One-line ValueErrors name what is missing."""
+    if args.log is not None:
+        if args.relations is None:
+            raise ValueError("--log needs --relations (the ground truth to score it on)")
+        paths, rows = (Path(args.log), Path(args.relations)), PAPER_ROWS
+    else:
+        data = dataset(args.dataset or "intel")
+        rows = PAPER_ROWS_BY_DATASET.get(data.name, ())
+        if args.relations is None and data.relations is None:
+            raise ValueError(f"dataset {data.name} has no published relations: pass --relations")
+        relations = (Path(args.relations) if args.relations is not None
+                     else locate(data, data.relations))
+        paths = (locate(data, data.log), relations)
+    for what, path in zip(("--log", "--relations"), paths, strict=True):
+        if not path.is_file():
+            raise ValueError(f"{what} {path}: no such file")
+    return paths[0], paths[1], rows
+
+
 def run(args: argparse.Namespace) -> int:
     opts = common_options(args)
     if opts.check:
         return run_check(opts)
-    for what, path in (("--log", args.log), ("--relations", args.relations)):
-        if not Path(path).is_file():
-            raise ValueError(f"{what} {path}: no such file")
-    _check_inputs(args.log, args.relations)
+    log_path, relations_path, paper_rows = data_paths(args)
+    _check_inputs(log_path, relations_path)
     specs = args.localizers or [*localizers.available(), *ICP_VARIANTS]
     usable = []
     for spec in specs:
@@ -276,22 +315,22 @@ def run(args: argparse.Namespace) -> int:
     scans = args.scans if args.scans is not None else (QUICK_SCANS if opts.quick else None)
     if scans is not None and scans < 2:
         raise ValueError(f"--scans must be >= 2, got {scans}")
-    base = {"log": str(Path(args.log).resolve()), "log_sha256": sha256_file(args.log),
-            "relations": str(Path(args.relations).resolve()),
-            "relations_sha256": sha256_file(args.relations), "scans": scans, "seed": 0}
+    base = {"log": str(log_path.resolve()), "log_sha256": sha256_file(log_path),
+            "relations": str(relations_path.resolve()),
+            "relations_sha256": sha256_file(relations_path), "scans": scans, "seed": 0}
     configs = [{**base, "localizer": spec} for spec in ["raw odometry", *specs]]
     records = run_sweep(replay_task, configs, opts, desc="real")
     first = records[0]["result"]
-    title = (f"{Path(args.log).name}: {first['scans']} scans, {first['relations']} relations "
+    title = (f"{log_path.name}: {first['scans']} scans, {first['relations']} relations "
              f"(translation mean +/- std; relations <= {SHORT_GAP_S:.0f} s apart: local accuracy)")
     rows = [_row(r["config"]["localizer"], r) for r in records]
     rows += [{"localizer": label, "trans": _fmt_pm(mean, std) if std else f"{mean:.3f}"}
-             for label, mean, std in PAPER_ROWS]
+             for label, mean, std in paper_rows]
     print(format_table(rows, COLUMNS, title))
     summary = {"log": base["log"], "relations": base["relations"], "scans": first["scans"],
                "relation_count": first["relations"],
                "paper_rows": [{"method": m, "trans_mean_m": a, "trans_std_m": s}
-                              for m, a, s in PAPER_ROWS],
+                              for m, a, s in paper_rows],
                "localizers": {r["config"]["localizer"]: _summary(r) for r in records}}
     write_json_atomic(opts.out / "real_summary.json", summary)
     try:

@@ -110,3 +110,53 @@ def test_the_registry_names_the_five_logs_with_hashes_and_citations():
     assert DATASETS["intel"].log.sha256.startswith("8db0ad62")
     with pytest.raises(ValueError, match="registered: intel, aces"):
         datasets.dataset("nope")
+
+
+def _real_args(*argv: str):
+    import argparse
+
+    from benchmarks import real_data
+
+    parser = argparse.ArgumentParser()
+    real_data.add_arguments(parser)
+    return real_data, parser.parse_args(list(argv))
+
+
+def test_benchmark_real_takes_a_dataset_from_the_mirror(tmp_path, monkeypatch, excerpt_log,
+                                                        excerpt_relations, capsys):
+    # a mirror holding the excerpt under the registry's names, with the hashes registered
+    mirror = tmp_path / "mirror" / "intel"
+    mirror.mkdir(parents=True)
+    for src, name in ((excerpt_log, "intel.clf"), (excerpt_relations, "intel.relations")):
+        (mirror / name).write_bytes(src.read_bytes())
+    reg = DATASETS["intel"]
+    fake = Dataset("intel", reg.title, reg.recorded_by,
+                   DataFile("intel.clf", _sha(excerpt_log.read_bytes()), reg.log.url),
+                   DataFile("intel.relations", _sha(excerpt_relations.read_bytes()),
+                            reg.relations.url))
+    monkeypatch.setitem(DATASETS, "intel", fake)
+    monkeypatch.setenv("CORRIDOR_ENV_DATA", str(tmp_path / "mirror"))
+    real_data, args = _real_args("--dataset", "intel", "--localizers", "odometry",
+                                 "--out", str(tmp_path / "out"), "--jobs", "1")
+    assert real_data.run(args) == 0
+    out = capsys.readouterr().out
+    assert "intel.clf: 101 scans, 16 relations" in out and "0.220 +/- 0.296" in out
+
+
+def test_benchmark_real_offline_with_no_mirror_says_what_to_download(tmp_path, monkeypatch):
+    reg = DATASETS["aces"]
+    offline = Dataset("aces", reg.title, reg.recorded_by,
+                      DataFile("aces.clf", reg.log.sha256, "http://127.0.0.1:9/aces.clf.bz2",
+                               reg.log.download_sha256),
+                      DataFile("aces.relations", reg.relations.sha256,
+                               "http://127.0.0.1:9/aces.relations"))
+    monkeypatch.setitem(DATASETS, "aces", offline)
+    monkeypatch.setattr(datasets, "mirror_folders", lambda: [])
+    monkeypatch.setenv("CORRIDOR_ENV_CACHE", str(tmp_path / "cache"))
+    real_data, args = _real_args("--dataset", "aces", "--out", str(tmp_path / "out"))
+    with pytest.raises(DataUnavailable) as err:
+        real_data.run(args)
+    msg = str(err.value)
+    assert "\n" not in msg and "download http://127.0.0.1:9/aces.relations" in msg
+    assert str(tmp_path / "cache" / "aces" / "aces.relations") in msg
+    assert not (tmp_path / "out").exists()  # nothing ran
