@@ -1,4 +1,5 @@
-"""`CorridorEnv`: the Gymnasium environment (registered as ``corridor_env/Corridor-v0``)."""
+"""`CorridorEnv`: the Gymnasium environment (registered as ``corridor_env/Corridor-v0``), the
+one-robot view of the simulation core (`corridor_env.core`)."""
 
 from __future__ import annotations
 
@@ -11,30 +12,64 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from corridor_env.config import RewardConfig, build
+from corridor_env.config import OdometryConfig, RewardConfig, RobotConfig, build
+from corridor_env.core import POSITION_BOUND, START_TRIES, Core
 from corridor_env.geometry import Pose2D, Scan
 from corridor_env.laser_source import LaserSource, ScanGeometry, resolve_laser
 from corridor_env.lms200_model import LMS200Config, SimulatedLMS200
-from corridor_env.odometry import Odometry, OdometryConfig, WheelErrors
-from corridor_env.robot import Robot, RobotConfig, fits
-from corridor_env.scenarios import Layout, Scenario, load
+from corridor_env.odometry import WheelErrors
+from corridor_env.scenarios import DEFAULT_LASERS, Scenario, load
 from corridor_env.world import World
 
-__all__ = ["CorridorEnv", "RewardConfig", "RESET_OPTIONS", "POSITION_BOUND", "single_spaces"]
+__all__ = ["CorridorEnv", "RewardConfig", "RESET_OPTIONS", "POSITION_BOUND", "START_TRIES",
+           "single_spaces", "make_lasers", "check_dt", "reset_pose"]
 
 RESET_OPTIONS = ("scenario", "start", "goal")
-POSITION_BOUND = 1000.0
-"""[m] bound of the odometry and goal observations (values are clipped to it)."""
-START_TRIES = 100
+_NONE = np.zeros(0, dtype=np.int64)
+_FIRST = np.zeros(1, dtype=np.int64)
 
 
-def _pose(value: Any, what: str) -> Pose2D:
+def reset_pose(value: Any, what: str) -> Pose2D:
+    """A reset option's pose: a `Pose2D` or (x, y, theta)."""
     if isinstance(value, Pose2D):
         return value
     try:
         return Pose2D.from_array(value)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"reset option {what!r} must be a Pose2D or (x, y, theta): {exc}") from None
+
+
+def check_dt(dt: Any) -> float:
+    """The control step [s], validated."""
+    if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
+    return float(dt)
+
+
+def make_lasers(laser: Any, laser_config: LMS200Config, scenario: Scenario) -> list[LaserSource]:
+    """The lasers of a robot. ``laser`` None: a simulated LMS 200 at each of the scenario's
+    laser mounts (``Scenario.lasers``; when the scenario declares none of its own, one at
+    ``laser_config.mount``); else a laser spec or a sequence of them, where None is a
+    simulated LMS 200 and a ``"<name>:<target>"`` string is mounted, like it, at the
+    scenario's k-th declared mount (or ``laser_config.mount``)."""
+    declared = () if scenario.lasers == DEFAULT_LASERS else tuple(scenario.lasers)
+    if laser is None:
+        specs: list[Any] = [None] * max(len(declared), 1)
+    elif isinstance(laser, Sequence) and not isinstance(laser, str):
+        specs = list(laser)
+        if not specs:
+            raise ValueError("laser sequence is empty: give at least one laser")
+    else:
+        specs = [laser]
+    lasers: list[LaserSource] = []
+    for k, spec in enumerate(specs):
+        mount = declared[k] if k < len(declared) else laser_config.mount_pose
+        if spec is None:
+            cfg = build(LMS200Config, laser_config, mount=(mount.x, mount.y, mount.theta))
+            lasers.append(SimulatedLMS200(cfg))
+        else:
+            lasers.append(resolve_laser(spec, mount))
+    return lasers
 
 
 def single_spaces(robot_config: RobotConfig, lasers: Sequence[LaserSource]
@@ -68,34 +103,39 @@ class CorridorEnv(gymnasium.Env):
     measurement errors read ``range_max``; `Scan.from_observation` restores REP-117
     values), ``odometry`` ``Box(3)`` dead-reckoned pose (x, y [m], theta [rad]) in the
     odometry frame (the robot's start pose, so it starts at 0), ``goal`` ``Box(2)`` the
-    goal position in the odometry frame [m]; positions are clipped to +/-`POSITION_BOUND`. With several lasers, the extra ones appear
-    as ``scan_1``, ``scan_2``, ...
+    goal position in the odometry frame [m]; positions are clipped to +/-`POSITION_BOUND`.
+    With several lasers, the extra ones appear as ``scan_1``, ``scan_2``, ...
 
     **Reward** ``progress_weight * (d_prev - d) - time_cost - collision_penalty *
     collision``, with ``d`` the true distance [m] from the robot's centre to the goal
     (see `RewardConfig`). **terminated** when ``d <= goal_tolerance`` or on collision
-    (the robot touching a wall, obstacle or person); **truncated** by the registration's
-    TimeLimit (1000 steps).
+    (the robot's box touching a wall, obstacle or person: the move into the contact is
+    not made, `corridor_env.physics`); **truncated** by the registration's TimeLimit
+    (1000 steps).
 
     **info**: ``pose`` (true `Pose2D`, world frame), ``odom_pose`` (`Pose2D`, odometry
     frame), ``start_pose`` (world frame pose of the odometry frame), ``scan`` (the REP-117
     `Scan` of the first laser), ``scans`` (all lasers), ``collision`` (bool),
-    ``goal_reached`` (bool), ``distance_to_goal`` [m], ``sim_time`` [s].
+    ``goal_reached`` (bool), ``distance_to_goal`` [m], ``sim_time`` [s], ``certified`` and
+    ``redraws`` (of the episode's layout, `corridor_env.scenarios.Layout`).
 
     **reset(seed=, options=)** options: ``scenario`` (name, path or `Scenario`: switch
-    scenario), ``start`` (`Pose2D` or (x, y, theta), world frame), ``goal`` ((x, y),
-    world frame). Without them start and goal are drawn from the scenario's jitter.
+    scenario; the lasers stay those made at construction), ``start`` (`Pose2D` or
+    (x, y, theta), world frame), ``goal`` ((x, y), world frame). Without them start and
+    goal are drawn from the scenario's jitter.
 
     Constructor: ``scenario`` (built-in name, TOML path or `Scenario`); ``laser`` (None:
-    a `SimulatedLMS200` with ``laser_config``; a `LaserSource` with its own ``mount``;
-    ``"<name>:<target>"`` from the `corridor_env.laser_source.LASERS` registry, e.g.
-    ``"lms200:<url>"`` for the real device, mounted at ``laser_config.mount``; or a
-    sequence of these); ``laser_config``, ``robot_config``,
-    ``odometry_config``, ``reward_config`` (dataclasses or dicts of overrides); ``dt``
-    [s] control step; ``render_mode`` ``"human"`` or ``"rgb_array"``.
+    a `SimulatedLMS200` with ``laser_config`` at each of the scenario's laser mounts; a
+    `LaserSource` with its own ``mount``; ``"<name>:<target>"`` from the
+    `corridor_env.laser_source.LASERS` registry, e.g. ``"lms200:<url>"`` for the real
+    device, mounted where the simulated laser would be; or a sequence of these, see
+    `make_lasers`); ``laser_config``, ``robot_config``, ``odometry_config``,
+    ``reward_config`` (dataclasses or dicts of overrides); ``dt`` [s] control step;
+    ``render_mode`` ``"human"`` or ``"rgb_array"``.
 
     Attributes: ``scenario``, ``world`` (with ``world.walls``, ``world.start``,
-    ``world.goal`` of the current episode), ``laser``/``lasers``, ``scan_geometry``.
+    ``world.goal`` of the current episode), ``laser``/``lasers``, ``scan_geometry``,
+    ``core`` (the simulation core, one robot).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
@@ -115,30 +155,19 @@ class CorridorEnv(gymnasium.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, "
                              f"got {render_mode!r}")
-        if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
         self.render_mode = render_mode
-        self.dt = float(dt)
+        self.dt = check_dt(dt)
         self.scenario = load(scenario)
         self.robot_config = build(RobotConfig, robot_config)
         self.odometry_config = build(OdometryConfig, odometry_config)
         self.reward_config = build(RewardConfig, reward_config)
         self.laser_config = build(LMS200Config, laser_config)
-        specs = list(laser) if isinstance(laser, Sequence) and not isinstance(laser, str) else [laser]
-        if not specs:
-            raise ValueError("laser sequence is empty: give at least one laser")
-        mount = self.laser_config.mount_pose
-        self.lasers: list[LaserSource] = [
-            SimulatedLMS200(self.laser_config) if s is None else resolve_laser(s, mount)
-            for s in specs
-        ]
+        self.lasers = make_lasers(laser, self.laser_config, self.scenario)
         self.laser = self.lasers[0]
         self.scan_geometry: ScanGeometry = self.laser.geometry
         self.action_space, self.observation_space = single_spaces(self.robot_config, self.lasers)
-        self.world: World | None = None
-        self.robot: Robot | None = None
-        self.odometry = Odometry(self.odometry_config, self.robot_config.wheel_radius,
-                                 self.robot_config.track_width)
+        self.core = Core(1, self.lasers, self.robot_config, self.odometry_config,
+                         self.reward_config, self.dt)
         self._renderer = None
 
     # -- episode -------------------------------------------------------------------------
@@ -150,113 +179,86 @@ class CorridorEnv(gymnasium.Env):
             raise ValueError(f"unknown reset option(s) {unknown}; valid: {list(RESET_OPTIONS)}")
         if "scenario" in options:
             self.scenario = load(options["scenario"])
-        start = _pose(options["start"], "start") if "start" in options else None
-        goal = options.get("goal")
-        layout = self._sample_layout(start, goal)
-        rng = self.np_random
-        self.world = World(layout)
-        self.robot = Robot(self.robot_config, self.world, layout.start)
-        errors = WheelErrors.draw(self.odometry_config, rng)
-        self._wheel_errors = errors
-        self.robot.true_track = self.robot_config.track_width * errors.track_scale
-        self.odometry.reset()
-        for las in self.lasers:
-            if isinstance(las, SimulatedLMS200):
-                las.calibrate(rng)
-        self.start_pose = layout.start
-        g = Pose2D(layout.goal[0], layout.goal[1], 0.0).relative_to(layout.start)
-        self._goal_odom = np.clip(np.array([g.x, g.y], dtype=np.float32), -POSITION_BOUND,
-                                  POSITION_BOUND)
-        self._goal = layout.goal
-        self._distance = math.hypot(layout.goal[0] - layout.start.x, layout.goal[1] - layout.start.y)
-        obs, info = self._observe(collision=False)
+        start = reset_pose(options["start"], "start") if "start" in options else None
+        core = self.core
+        core.rngs[0] = self.np_random
+        core.reset_robot(0, self.scenario, start, options.get("goal"))
+        core.draw(_NONE, _FIRST)
+        obs, info, _ = core.observe()
+        obs, info = self._one(obs, info)
         if self.render_mode == "human":
             self.render()
         return obs, info
 
-    def _sample_layout(self, start: Pose2D | None, goal: Any) -> Layout:
-        """Draw a layout whose start leaves the robot's box wholly in free space."""
-        for _ in range(START_TRIES):
-            layout = self.scenario.sample(self.np_random, start=start, goal=goal)
-            if fits(self.robot_config, layout.free_space, layout.start):
-                return layout
-            if start is not None:
-                raise ValueError(f"reset option 'start' {start} puts the robot's box into a wall "
-                                 f"in scenario {self.scenario.name!r}")
-        raise ValueError(f"scenario {self.scenario.name!r}: no start pose in {START_TRIES} draws "
-                         "leaves the robot clear of the walls; reduce the start jitter")
-
-    def _check_action(self, action: Any) -> tuple[float, float]:
+    def _check_action(self, action: Any) -> np.ndarray:
         try:
             a = np.asarray(action, dtype=np.float64)
         except (TypeError, ValueError):
             raise ValueError(f"action must be two wheel speeds [m/s], got {action!r}") from None
         if a.shape != (2,):
             raise ValueError(f"action must have shape (2,) (left, right wheel speed), got {a.shape}")
-        left, right = float(a[0]), float(a[1])
-        if not (math.isfinite(left) and math.isfinite(right)):
+        if not (math.isfinite(a[0]) and math.isfinite(a[1])):
             raise ValueError(f"action must be finite wheel speeds [m/s], got {action!r}")
-        return left, right
+        return a.reshape(1, 2)
 
     def step(self, action: Any):
-        if self.world is None or self.robot is None:
+        if self.core.worlds[0] is None:
             raise RuntimeError("call reset() before step()")
-        left, right = self._check_action(action)
-        rng = self.np_random
-        robot = self.robot
-        left, right = robot.command(left, right, self.dt)
-        gl, gr = self.odometry.slip_factors(rng)
-        e = self._wheel_errors
-        robot.ground_scale = (e.left_scale * gl, e.right_scale * gr)
-        robot.collided = False
-        self.world.step(self.dt, self.robot_config.substeps)
-        self.odometry.advance(left, right, self.dt)
-        collision = robot.collided
-        prev = self._distance
-        obs, info = self._observe(collision)
-        rc = self.reward_config
-        reward = rc.progress_weight * (prev - self._distance) - rc.time_cost
-        if collision:
-            reward -= rc.collision_penalty
-        terminated = collision or info["goal_reached"]
+        a = self._check_action(action)
+        core = self.core
+        core.rngs[0] = self.np_random
+        everyone = slice(None)
+        core.draw(everyone, _NONE)
+        core.step(a, everyone)
+        obs, info, previous = core.observe()
+        reward = float(core.reward(previous)[0])
+        obs, info = self._one(obs, info)
+        terminated = info["collision"] or info["goal_reached"]
         if self.render_mode == "human":
             self.render()
-        return obs, float(reward), bool(terminated), False, info
+        return obs, reward, terminated, False, info
 
-    def _observe(self, collision: bool) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-        world = self.world
-        pose = self.robot.pose
-        stamp = world.time
-        rng = self.np_random
-        obs = {}
-        scans = []
-        for k, las in enumerate(self.lasers):
-            if isinstance(las, SimulatedLMS200):
-                scan, o = las.measure_with_observation(world, pose, stamp, rng)
-            else:
-                scan = las.measure(world, pose, stamp, rng)
-                o = scan.to_observation()
-            scans.append(scan)
-            obs["scan" if k == 0 else f"scan_{k}"] = o
-        odo = self.odometry
-        self._distance = d = math.hypot(self._goal[0] - pose.x, self._goal[1] - pose.y)
-        obs["odometry"] = np.array([min(max(odo.x, -POSITION_BOUND), POSITION_BOUND),
-                                    min(max(odo.y, -POSITION_BOUND), POSITION_BOUND),
-                                    odo.theta], dtype=np.float32)
-        obs["goal"] = self._goal_odom.copy()
-        self._last_scans = scans
-        info = {
-            "pose": pose,
-            "odom_pose": odo.pose,
-            "start_pose": self.start_pose,
+    def _one(self, obs: dict[str, np.ndarray], info: dict[str, Any]
+             ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Row 0 of the core's arrays as this env's observation and info."""
+        core = self.core
+        scans = tuple(core.scan(j, 0) for j in range(len(self.lasers)))
+        pose, odom = info["pose"][0], info["odom_pose"][0]
+        return {key: value[0] for key, value in obs.items()}, {
+            "pose": Pose2D(pose[0], pose[1], pose[2]),
+            "odom_pose": Pose2D(odom[0], odom[1], odom[2]),
+            "start_pose": core.layouts[0].start,
             "scan": scans[0],
-            "scans": tuple(scans),
-            "collision": collision,
-            "goal_reached": d <= self.reward_config.goal_tolerance,
-            "distance_to_goal": d,
-            "sim_time": stamp,
+            "scans": scans,
+            "collision": bool(info["collision"][0]),
+            "goal_reached": bool(info["goal_reached"][0]),
+            "distance_to_goal": float(info["distance_to_goal"][0]),
+            "sim_time": float(info["sim_time"][0]),
+            "certified": bool(info["certified"][0]),
+            "redraws": int(info["redraws"][0]),
         }
-        return obs, info
+
+    # -- state ---------------------------------------------------------------------------
+    @property
+    def world(self) -> World | None:
+        """The current episode's world (None before the first reset)."""
+        return self.core.worlds[0]
+
+    @property
+    def wheel_speeds(self) -> tuple[float, float]:
+        """The wheels' nominal surface speeds (left, right) [m/s] now."""
+        left, right = self.core.wheels[0]
+        return float(left), float(right)
+
+    @property
+    def wheel_errors(self) -> WheelErrors:
+        """This episode's drawn wheel-diameter and track-width errors."""
+        return self.core.errors[0]
+
+    @property
+    def last_scans(self) -> list[Scan]:
+        """The scans of the latest step or reset, one per laser."""
+        return [self.core.scan(j, 0) for j in range(len(self.lasers))]
 
     # -- rendering -----------------------------------------------------------------------
     def render(self):
@@ -269,12 +271,7 @@ class CorridorEnv(gymnasium.Env):
             from corridor_env.render import Renderer  # lazy: pygame is an optional extra
 
             self._renderer = Renderer(self.render_mode, self.metadata["render_fps"])
-        return self._renderer.draw(self)
-
-    @property
-    def last_scans(self) -> list[Scan]:
-        """The scans of the latest step or reset, one per laser."""
-        return list(self._last_scans)
+        return self._renderer.show(self._renderer.draw(self.core, 0))
 
     def close(self) -> None:
         if self._renderer is not None:

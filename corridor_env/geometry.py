@@ -28,16 +28,25 @@ _TWO_PI = 2.0 * math.pi
 
 
 def wrap_angle(angle: ArrayLike) -> NDArray[np.float64] | float:
-    """Wrap angles [rad] to (-pi, pi]; scalars stay Python floats, arrays stay arrays."""
+    """Wrap angles [rad] to (-pi, pi]; scalars stay Python floats, arrays stay arrays.
+
+    Angles already in (-pi, pi] come back unchanged, bit for bit (wrapping is idempotent);
+    the others are shifted by whole turns, the same arithmetic for scalars and arrays."""
     if isinstance(angle, float | int) or np.ndim(angle) == 0:  # floats first: the hot path
-        a = math.fmod(float(angle) + math.pi, _TWO_PI)
+        a = float(angle)
+        if -math.pi < a <= math.pi:
+            return a
+        a = math.fmod(a + math.pi, _TWO_PI)
         if a <= 0.0:
             a += _TWO_PI
         return a - math.pi
     arr = np.asarray(angle, dtype=np.float64)
     out = np.mod(arr + math.pi, _TWO_PI)
     out[out <= 0.0] += _TWO_PI  # maps -pi (and its aliases) to +pi
-    return out - math.pi
+    out -= math.pi
+    inside = (arr > -math.pi) & (arr <= math.pi)
+    out[inside] = arr[inside]
+    return out
 
 
 @dataclass(frozen=True, slots=True)

@@ -5,8 +5,9 @@ whole ticks of that rotation (``encoder_ticks`` per wheel revolution). The true 
 speed differs: each wheel's true diameter is off by a relative error drawn once per
 episode, the true track width likewise, and every control step each wheel slips by a
 random fraction. Dead reckoning integrates the tick counts with the *nominal* wheel
-radius and track width, so all of these errors show up as drift. All draws come from
-the generator passed in (the env's ``np_random``).
+radius and track width, so all of these errors show up as drift. `Odometry` keeps the
+counters of ``n`` robots as arrays (the simulation core steps all robots at once; one
+robot is ``n = 1``). All draws come from the generator passed in (a robot's own).
 """
 
 from __future__ import annotations
@@ -15,11 +16,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from corridor_env.config import OdometryConfig
 from corridor_env.geometry import Pose2D
 
-__all__ = ["OdometryConfig", "WheelErrors", "Odometry", "BatchOdometry"]
+__all__ = ["OdometryConfig", "WheelErrors", "Odometry", "slip_factors"]
 
 
 @dataclass(frozen=True)
@@ -33,106 +35,60 @@ class WheelErrors:
 
     @classmethod
     def draw(cls, config: OdometryConfig, rng: np.random.Generator) -> WheelErrors:
-        """Draw the per-episode errors of ``config`` with ``rng``."""
-        d = rng.standard_normal(3)
-        return cls(
-            1.0 + config.wheel_diameter_error * float(d[0]),
-            1.0 + config.wheel_diameter_error * float(d[1]),
-            1.0 + config.track_width_error * float(d[2]),
-        )
+        """Draw the per-episode errors of ``config`` with ``rng`` (three normals)."""
+        d0, d1, d2 = rng.standard_normal(3).tolist()
+        return cls(1.0 + config.wheel_diameter_error * d0,
+                   1.0 + config.wheel_diameter_error * d1,
+                   1.0 + config.track_width_error * d2)
+
+
+def slip_factors(config: OdometryConfig, normals: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Ground-speed factors in [0, 1] from standard normals (..., 2) (left, right): a wheel
+    loses ``|N(0, slip)|`` of its motion, at most all of it."""
+    return np.maximum(1.0 - np.abs(normals) * config.slip, 0.0)
 
 
 class Odometry:
-    """Encoder tick counters and the dead-reckoned pose in the odometry frame.
-
-    The odometry frame is the robot's start pose: `pose` starts at (0, 0, 0).
-    """
-
-    def __init__(self, config: OdometryConfig, wheel_radius: float, track_width: float) -> None:
-        self.config = config
-        self.wheel_radius = wheel_radius
-        self.track_width = track_width
-        self._rad_per_tick = 2.0 * math.pi / config.encoder_ticks
-        self._metres_per_tick = self._rad_per_tick * wheel_radius
-        self.reset()
-
-    def reset(self) -> None:
-        """Zero the wheel angles, the tick counts and the pose."""
-        self.wheel_ticks_exact = [0.0, 0.0]  # true wheel rotation, in ticks
-        self.ticks = [0, 0]
-        self.x = self.y = self.theta = 0.0
-
-    @property
-    def pose(self) -> Pose2D:
-        """Dead-reckoned pose in the odometry frame."""
-        return Pose2D(self.x, self.y, self.theta)
-
-    def slip_factors(self, rng: np.random.Generator) -> tuple[float, float]:
-        """This step's ground-speed factors (left, right) in [0, 1] from wheel slip."""
-        if self.config.slip == 0.0:
-            return 1.0, 1.0
-        slip = self.config.slip
-        left, right = rng.standard_normal(2).tolist()  # the same draws as two scalar ones
-        return max(1.0 - abs(left) * slip, 0.0), max(1.0 - abs(right) * slip, 0.0)
-
-    def advance(self, left_speed: float, right_speed: float, dt: float) -> None:
-        """Turn the wheels at nominal surface speeds [m/s] for ``dt`` [s], count the ticks
-        and integrate the pose from them (midpoint rule on the arc)."""
-        k = dt / (self.wheel_radius * self._rad_per_tick)  # ticks per (m/s)
-        self.wheel_ticks_exact[0] += left_speed * k
-        self.wheel_ticks_exact[1] += right_speed * k
-        tl = math.floor(self.wheel_ticks_exact[0])
-        tr = math.floor(self.wheel_ticks_exact[1])
-        dl = (tl - self.ticks[0]) * self._metres_per_tick
-        dr = (tr - self.ticks[1]) * self._metres_per_tick
-        self.ticks[0] = tl
-        self.ticks[1] = tr
-        ds = 0.5 * (dl + dr)
-        dth = (dr - dl) / self.track_width
-        mid = self.theta + 0.5 * dth
-        self.x += ds * math.cos(mid)
-        self.y += ds * math.sin(mid)
-        self.theta = math.remainder(self.theta + dth, 2.0 * math.pi)
-
-
-class BatchOdometry:
-    """`Odometry` for ``n`` robots at once (the vector env): the same tick counting and
-    midpoint integration on arrays (x, y, theta of shape (n,))."""
+    """Encoder tick counters and dead-reckoned poses of ``n`` robots, each in its own
+    odometry frame (the robot's start pose: a reset robot is at (0, 0, 0))."""
 
     def __init__(self, config: OdometryConfig, wheel_radius: float, track_width: float,
-                 n: int) -> None:
+                 n: int = 1) -> None:
         self.config = config
+        self.wheel_radius = wheel_radius
         self.track_width = track_width
         rad_per_tick = 2.0 * math.pi / config.encoder_ticks
         self._ticks_per_metre = 1.0 / (wheel_radius * rad_per_tick)
         self._metres_per_tick = rad_per_tick * wheel_radius
-        self.wheel_ticks_exact = np.zeros((n, 2))
+        self.wheel_ticks_exact = np.zeros((n, 2))  # true wheel rotation, in ticks
         self.ticks = np.zeros((n, 2))
         self.x = np.zeros(n)
         self.y = np.zeros(n)
         self.theta = np.zeros(n)
 
-    def reset(self, which: np.ndarray) -> None:
-        """Zero the robots with indices ``which``."""
+    def reset(self, rows: NDArray[np.int64] | slice | int = slice(None)) -> None:
+        """Zero the wheel angles, tick counts and poses of the robots ``rows``."""
         for a in (self.wheel_ticks_exact, self.ticks, self.x, self.y, self.theta):
-            a[which] = 0.0
+            a[rows] = 0.0
 
-    def slip_factors(self, rng: np.random.Generator) -> np.ndarray:
-        """This step's (n, 2) ground-speed factors in [0, 1] (see `Odometry.slip_factors`)."""
-        n = self.x.shape[0]
-        if self.config.slip == 0.0:
-            return np.ones((n, 2))
-        return np.maximum(1.0 - np.abs(rng.standard_normal((n, 2))) * self.config.slip, 0.0)
+    def pose(self, k: int = 0) -> Pose2D:
+        """Dead-reckoned pose of robot ``k`` in its odometry frame."""
+        return Pose2D(self.x[k], self.y[k], self.theta[k])
 
-    def advance(self, speeds: np.ndarray, dt: float) -> None:
-        """Turn the wheels at nominal surface speeds (n, 2) [m/s] for ``dt`` [s]."""
-        self.wheel_ticks_exact += speeds * (dt * self._ticks_per_metre)
-        ticks = np.floor(self.wheel_ticks_exact)
-        d = (ticks - self.ticks) * self._metres_per_tick
-        self.ticks = ticks
+    def advance(self, speeds: NDArray[np.float64], dt: float,
+                rows: NDArray[np.int64] | slice = slice(None)) -> None:
+        """Turn the wheels of robots ``rows`` at nominal surface speeds (len(rows), 2) [m/s]
+        for ``dt`` [s], count the whole ticks and integrate the poses from them (midpoint
+        rule on the arc)."""
+        exact = self.wheel_ticks_exact[rows] + speeds * (dt * self._ticks_per_metre)
+        ticks = np.floor(exact)
+        d = (ticks - self.ticks[rows]) * self._metres_per_tick
+        self.wheel_ticks_exact[rows] = exact
+        self.ticks[rows] = ticks
         ds = 0.5 * (d[:, 0] + d[:, 1])
         dth = (d[:, 1] - d[:, 0]) / self.track_width
-        mid = self.theta + 0.5 * dth
-        self.x += ds * np.cos(mid)
-        self.y += ds * np.sin(mid)
-        self.theta = np.remainder(self.theta + dth + math.pi, 2.0 * math.pi) - math.pi
+        theta = self.theta[rows]
+        mid = theta + 0.5 * dth
+        self.x[rows] += ds * np.cos(mid)
+        self.y[rows] += ds * np.sin(mid)
+        self.theta[rows] = np.remainder(theta + dth + math.pi, 2.0 * math.pi) - math.pi

@@ -8,12 +8,15 @@ float64 ray/segment solution, so results match pymunk's ``segment_query_first`` 
 round-off. Written by hand in numba because profiling showed shapely/pymunk queries are
 ~30x too slow for the 20 us per 181-beam scan target (design section 8).
 
-`cast_rays` serves single scans, motion-distorted scans (one origin per beam) and the
-vector env's batch (all robots' beams flattened). A batch of scans from poses in a world
-with few segments per beam goes through a second exact kernel instead, the angular sweep
+`cast_rays` serves any number of scans (one per robot, each robot in its own world with
+its own moving segments, sharing the static grid), each from one pose or, with motion
+during the sweep, from one pose per beam. Scans from one pose in a world with few
+segments per beam go through a second exact kernel instead, the angular sweep
 (`_sweep_source`): per pose and segment it tests only the beams inside the angle the
 segment subtends (plus one beam each side), with the same float64 formula, so it returns
-the same bits as the grid walk (tested); profiling showed it 3-5x faster there.
+the same bits as the grid walk (tested); profiling showed it 3-5x faster there. The
+choice depends on the world and the beams only, never on how many scans are cast, so a
+robot's scan is the same alone and in a batch.
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["SegmentGrid", "cast_rays", "to_point_direction", "NO_SEGMENT"]
+__all__ = ["SegmentGrid", "cast_rays", "uniform_beams", "to_point_direction", "NO_SEGMENT"]
 
 NO_SEGMENT = -1
 _NO_IDS = np.zeros(0, dtype=np.int64)
@@ -86,10 +89,11 @@ def _dda_axis(o, d, inv, c, lo, cell):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _cast_one(ox, oy, dx, dy, max_range, n_static, x0, y0, cell, nx, ny, cell_start,
-              cell_items, cell_segs, moving):
-    """Nearest hit (distance, segment index) of one unit ray; index -1 when none."""
-    best, best_i = _nearest(ox, oy, dx, dy, moving, 0, moving.shape[0], max_range, -1,
-                            _NO_IDS, n_static)
+              cell_items, cell_segs, moving, m_lo, m_hi):
+    """Nearest hit (distance, segment index) of one unit ray; index -1 when none. The
+    ray's world has the moving segments ``moving[m_lo:m_hi]`` (indices from n_static)."""
+    best, best_i = _nearest(ox, oy, dx, dy, moving, m_lo, m_hi, max_range, -1,
+                            _NO_IDS, n_static - m_lo)
     if cell_start[-1] == 0:
         return best, best_i
     inv_cell = 1.0 / cell
@@ -130,22 +134,23 @@ def _cast_one(ox, oy, dx, dy, max_range, n_static, x0, y0, cell, nx, ny, cell_st
     return best, best_i
 
 
-def _cast_all_source(px, py, pc, ps, beam_c, beam_s, diagonal, max_range, n_static, x0, y0,
-                     cell, nx, ny, cell_start, cell_items, cell_segs, moving, out_range,
-                     out_index):
-    """Cast beams (beam_c, beam_s) from sensor poses (px, py, cos pc, sin ps): every beam
-    from every pose (ray g * B + b), or with ``diagonal`` beam b from pose b only."""
+def _cast_all_source(px, py, pc, ps, beam_c, beam_s, per_beam, max_range, n_static, x0, y0,
+                     cell, nx, ny, cell_start, cell_items, cell_segs, moving, m_lo, m_hi,
+                     out_range, out_index):
+    """Cast beams (beam_c, beam_s) for ``len(m_lo)`` scans: scan g casts every beam b from
+    sensor pose g (px, py, cos pc, sin ps), or with ``per_beam`` from pose g * B + b (each
+    beam from where the sensor is when it fires), into ``out_*[g * B + b]``; scan g's world
+    has the moving segments ``moving[m_lo[g]:m_hi[g]]``."""
     n_beams = beam_c.shape[0]
-    n_poses = 1 if diagonal else px.shape[0]
-    for g in range(n_poses):
+    for g in range(m_lo.shape[0]):
         for b in range(n_beams):
-            p = b if diagonal else g
+            r = g * n_beams + b
+            p = r if per_beam else g
             c, s = pc[p], ps[p]
             dx = beam_c[b] * c - beam_s[b] * s
             dy = beam_s[b] * c + beam_c[b] * s
-            r = g * n_beams + b
             t, i = _cast_one(px[p], py[p], dx, dy, max_range, n_static, x0, y0, cell, nx, ny,
-                             cell_start, cell_items, cell_segs, moving)
+                             cell_start, cell_items, cell_segs, moving, m_lo[g], m_hi[g])
             out_range[r] = t if i >= 0 else math.inf
             out_index[r] = i
 
@@ -196,18 +201,19 @@ def _sweep_segment(ox, oy, theta, ax, ay, ex, ey, dxs, dys, a0, inv_inc, best, b
                 best_i[b] = seg_id
 
 
-def _sweep_source(px, py, pc, ps, beam_c, beam_s, a0, inv_inc, max_range, segs, moving,
-                  out_range, out_index):
+def _sweep_source(px, py, pc, ps, beam_c, beam_s, a0, inv_inc, max_range, segs, moving, m_lo,
+                  m_hi, out_range, out_index):
     """Every beam from every pose (ray g * B + b), pose by pose and segment by segment
-    (moving segments first, as `_cast_one`); beams at angles a0 + b / inv_inc [rad]."""
+    (pose g's moving segments ``moving[m_lo[g]:m_hi[g]]`` first, as `_cast_one`); beams at
+    angles a0 + b / inv_inc [rad]."""
     n_beams = beam_c.shape[0]
     n_static = segs.shape[0]
+    dxs = np.empty(n_beams)
+    dys = np.empty(n_beams)
     for g in range(px.shape[0]):
         c, s = pc[g], ps[g]
         ox, oy = px[g], py[g]
         theta = math.atan2(s, c)
-        dxs = np.empty(n_beams)
-        dys = np.empty(n_beams)
         for b in range(n_beams):  # as in `_cast_all_source`
             dxs[b] = beam_c[b] * c - beam_s[b] * s
             dys[b] = beam_s[b] * c + beam_c[b] * s
@@ -215,9 +221,10 @@ def _sweep_source(px, py, pc, ps, beam_c, beam_s, a0, inv_inc, max_range, segs, 
         best_i = out_index[g * n_beams:(g + 1) * n_beams]
         best[:] = max_range
         best_i[:] = NO_SEGMENT
-        for k in range(moving.shape[0]):
+        lo = m_lo[g]
+        for k in range(lo, m_hi[g]):
             _sweep_segment(ox, oy, theta, moving[k, 0], moving[k, 1], moving[k, 2], moving[k, 3],
-                           dxs, dys, a0, inv_inc, best, best_i, n_static + k)
+                           dxs, dys, a0, inv_inc, best, best_i, n_static + k - lo)
         for k in range(n_static):
             _sweep_segment(ox, oy, theta, segs[k, 0], segs[k, 1], segs[k, 2], segs[k, 3],
                            dxs, dys, a0, inv_inc, best, best_i, k)
@@ -362,7 +369,8 @@ class SegmentGrid:
         out_r = np.empty(n)
         out_i = np.empty(n, dtype=np.int64)
         cast_rays(ox_a, oy_a, np.cos(ang), np.sin(ang), np.ones(n), np.zeros(n), True,
-                  float(max_range), self, mov, out_r, out_i)
+                  float(max_range), self, mov, np.zeros(1, np.int64),
+                  np.full(1, mov.shape[0], np.int64), out_r, out_i)
         return out_r, out_i
 
 
@@ -377,31 +385,43 @@ def cast_rays(
     ps: NDArray[np.float64],
     beam_c: NDArray[np.float64],
     beam_s: NDArray[np.float64],
-    diagonal: bool,
+    per_beam: bool,
     max_range: float,
     grid: SegmentGrid,
     moving: NDArray[np.float64],
+    m_lo: NDArray[np.int64],
+    m_hi: NDArray[np.int64],
     out_range: NDArray[np.float64],
     out_index: NDArray[np.int64],
+    sweep: tuple[float, float] | None = None,
 ) -> None:
     """The hot path, on preallocated contiguous arrays without checks.
 
-    Sensor poses: positions (px, py) [m] and heading cosines/sines (pc, ps), shape (G,);
-    beams: direction cosines/sines in the sensor frame (beam_c, beam_s), shape (B,).
-    Casts every beam from every pose into ``out_*[g * B + b]``, or, with ``diagonal``
-    (G == B), beam b from pose b only (one scan whose beams fire from different poses).
-    ``moving`` (K, 4) holds moving segments in point-direction form (`to_point_direction`).
-    Several poses with evenly spaced beams and at most 0.75 segments per beam take the
-    angular sweep (same results); everything else walks the grid.
+    ``G = len(m_lo)`` scans of the beams with direction cosines/sines (beam_c, beam_s),
+    shape (B,), in the sensor frame, from sensor poses: positions (px, py) [m] and heading
+    cosines/sines (pc, ps), shape (G,), or with ``per_beam`` shape (G * B,) (beam b of scan
+    g fires from pose g * B + b). Scan g's world holds ``grid``'s static segments and the
+    moving segments ``moving[m_lo[g]:m_hi[g]]`` (point-direction form, `to_point_direction`;
+    hit indices ``len(grid.segments) + j`` for its j-th). Results go to ``out_*[g * B + b]``.
+    ``sweep`` = (a0, 1 / increment) of evenly spaced beams (`uniform_beams`): then scans
+    from one pose each in a world of at most 0.75 segments per beam take the angular sweep
+    (same results), whatever G is; everything else walks the grid.
     """
-    n_poses, n_beams = px.shape[0], beam_c.shape[0]
-    n_segments = grid.segments.shape[0] + moving.shape[0]
-    if not diagonal and n_poses > 1 and n_segments <= _SWEEP_SEGMENTS_PER_BEAM * n_beams:
-        a0, inv_inc = _uniform_beams(beam_c, beam_s)
-        if inv_inc > 0.0:
-            _sweep(px, py, pc, ps, beam_c, beam_s, a0, inv_inc, max_range, grid.point_direction,
-                   moving, out_range, out_index)
+    n_beams = beam_c.shape[0]
+    if sweep is not None and not per_beam and m_lo.shape[0]:
+        n_moving = int((m_hi - m_lo).max())
+        if grid.segments.shape[0] + n_moving <= _SWEEP_SEGMENTS_PER_BEAM * n_beams:
+            _sweep(px, py, pc, ps, beam_c, beam_s, sweep[0], sweep[1], max_range,
+                   grid.point_direction, moving, m_lo, m_hi, out_range, out_index)
             return
-    _cast_all(px, py, pc, ps, beam_c, beam_s, diagonal, max_range, grid.segments.shape[0],
+    _cast_all(px, py, pc, ps, beam_c, beam_s, per_beam, max_range, grid.segments.shape[0],
               grid.x0, grid.y0, grid.cell, grid.nx, grid.ny, grid.cell_start, grid.cell_items,
-              grid.cell_segments, moving, out_range, out_index)
+              grid.cell_segments, moving, m_lo, m_hi, out_range, out_index)
+
+
+def uniform_beams(beam_c: NDArray[np.float64], beam_s: NDArray[np.float64]
+                  ) -> tuple[float, float] | None:
+    """(a0, 1 / increment) [rad] of evenly spaced beams for `cast_rays`' sweep; None when
+    the beams are not evenly spaced."""
+    a0, inv_inc = _uniform_beams(beam_c, beam_s)
+    return (a0, inv_inc) if inv_inc > 0.0 else None

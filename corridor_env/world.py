@@ -1,80 +1,101 @@
-"""The simulated world: static walls as pymunk segments, people as kinematic boxes.
+"""The simulated world of one episode: static walls and the people walking in it.
 
 A `World` is built from one episode's `Layout` (shapely walls, start, goal, movers). It
-owns the pymunk space the robot drives in and the `SegmentGrid` the lasers ray-cast
-against (`cast`, `cast_pose`, and the hot-path `cast_beams`); the robot itself is not
-among the segments, so a laser never sees its own robot. The hardware emulator uses
-this class too, without a robot.
+holds the `SegmentGrid` the lasers ray-cast against and the robot's physics tests its box
+against (`corridor_env.physics`), and the people: square boxes walking back and forth
+along their paths (`advance_movers`). A robot is not part of its world, so a laser never
+sees its own robot; the simulation core (`corridor_env.core`) keeps the robots. Worlds of
+the same scenario without random obstacles share one grid (`grid=`). ``space`` is the
+world as a pymunk space (walls as static segments, people as kinematic boxes), built on
+first use: the exactness oracle of the fast ray cast and of the collision test. The
+hardware emulator uses this class too.
 """
 
 from __future__ import annotations
 
+import math
+from typing import Any
+
 import numpy as np
-import pymunk
 import shapely
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from corridor_env.geometry import Pose2D
 from corridor_env.raycast import SegmentGrid, cast_rays, to_point_direction
-from corridor_env.scenarios import Layout, MoverSpec, Scenario
+from corridor_env.scenarios import Layout, Scenario
 
-__all__ = ["World", "WALL_COLLISION_TYPE", "ROBOT_COLLISION_TYPE", "MOVER_COLLISION_TYPE"]
+__all__ = ["World"]
 
-WALL_COLLISION_TYPE = 1
-ROBOT_COLLISION_TYPE = 2
-MOVER_COLLISION_TYPE = 3
 _BOX_CORNERS = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]])
 
 
-class _Mover:
-    """A kinematic pymunk box walking a `MoverSpec` path."""
-
-    def __init__(self, spec: MoverSpec, space: pymunk.Space) -> None:
-        self.spec = spec
-        self.walked = float(spec.phase or 0.0)
-        self.body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-        self.body.position = spec.position(self.walked)
-        shape = pymunk.Poly.create_box(self.body, (spec.size, spec.size))
-        shape.collision_type = MOVER_COLLISION_TYPE
-        space.add(self.body, shape)
-        self.corners = _BOX_CORNERS * spec.size
-
-    def aim(self, dt: float) -> tuple[float, float]:
-        """Set the velocity that brings the box to its next path point in ``dt`` [s]."""
-        self.walked += self.spec.speed * dt
-        tx, ty = self.spec.position(self.walked)
-        px, py = self.body.position
-        self.body.velocity = ((tx - px) / dt, (ty - py) / dt)
-        return tx, ty
+@njit(cache=True, error_model="numpy")
+def _walk(path, start, cum, total, walked, size, centers, segments):
+    """Mover m at distance walked[m] along its path (vertices path[start[m]:start[m+1]],
+    cumulative lengths cum, total length total[m]; it turns around at both ends): its
+    centre and the 4 edges of its axis-aligned square of side size[m]."""
+    for m in range(walked.shape[0]):
+        length = total[m]
+        turn = 2.0 * length
+        s = walked[m] - turn * math.floor(walked[m] / turn)  # in [0, 2 length)
+        if s > length:
+            s = 2.0 * length - s
+        lo, hi = start[m], start[m + 1]
+        i = lo
+        while i + 2 < hi and cum[i + 1] < s:
+            i += 1
+        seg = cum[i + 1] - cum[i]
+        f = (s - cum[i]) / seg if seg > 0.0 else 0.0
+        x = path[i, 0] + f * (path[i + 1, 0] - path[i, 0])
+        y = path[i, 1] + f * (path[i + 1, 1] - path[i, 1])
+        centers[m, 0] = x
+        centers[m, 1] = y
+        h = 0.5 * size[m]
+        cx = (x - h, x + h, x + h, x - h)
+        cy = (y - h, y - h, y + h, y + h)
+        for k in range(4):
+            r = 4 * m + k
+            segments[r, 0] = cx[k]
+            segments[r, 1] = cy[k]
+            segments[r, 2] = cx[(k + 1) % 4]
+            segments[r, 3] = cy[(k + 1) % 4]
 
 
 class World:
-    """Walls, obstacles and movers of one episode, in pymunk and as ray-cast segments.
+    """Walls, obstacles and movers of one episode.
 
-    ``segments`` (M, 4) [m] are the static walls; ``moving_segments()`` the current edges
-    of the movers. ``time`` [s] is the sim time; ``robot`` is set by the robot that drives
-    here (None for a bare world, e.g. in the hardware emulator).
+    ``segments`` (M, 4) [m] are the static walls (``grid.segments``); `moving_segments`
+    the current edges of the movers, `mover_centers` and ``mover_sizes`` [m] their boxes.
+    ``time`` [s] is the sim time of the world (the movers' clock). ``grid`` may be given
+    to share a static grid among worlds with the same walls.
     """
 
-    def __init__(self, layout: Layout | Scenario, grid_cell: float | None = None) -> None:
+    def __init__(self, layout: Layout | Scenario, grid: SegmentGrid | None = None,
+                 grid_cell: float | None = None) -> None:
         if isinstance(layout, Scenario):
             layout = layout.sample(None)
         self.layout = layout
         shapely.prepare(layout.free_space)  # fast repeated contains() for start draws
-        self.segments = layout.segments()
-        self.grid = SegmentGrid(self.segments, cell=grid_cell)
-        self.space = pymunk.Space()
-        self.space.iterations = 5
-        for ax, ay, bx, by in self.segments:
-            seg = pymunk.Segment(self.space.static_body, (ax, ay), (bx, by), 0.0)
-            seg.collision_type = WALL_COLLISION_TYPE
-            self.space.add(seg)
-        self.movers = [_Mover(m, self.space) for m in layout.movers]
-        self._moving = np.zeros((4 * len(self.movers), 4))
-        self._moving_pd = np.zeros_like(self._moving)  # point-direction form for the kernel
-        self._update_moving_segments()
+        self.grid = grid if grid is not None else SegmentGrid(layout.segments(), cell=grid_cell)
+        self.segments = self.grid.segments
+        movers = layout.movers
+        k = len(movers)
+        paths = [np.asarray(m.path, dtype=np.float64).reshape(-1, 2) for m in movers]
+        self._path = np.vstack(paths) if paths else np.zeros((0, 2))
+        self._path_start = np.cumsum([0] + [len(p) for p in paths]).astype(np.int64)
+        cum = [np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))]) for p in paths]
+        self._cum = np.concatenate(cum) if cum else np.zeros(0)
+        self._total = np.array([c[-1] for c in cum], dtype=np.float64)
+        self._speed = np.array([m.speed for m in movers], dtype=np.float64)
+        self.mover_sizes = np.array([m.size for m in movers], dtype=np.float64)
+        self._walked = np.array([float(m.phase or 0.0) for m in movers], dtype=np.float64)
+        self._centers = np.zeros((k, 2))
+        self._moving = np.zeros((4 * k, 4))
+        self.moving_pd = np.zeros((4 * k, 4))  # point-direction form for the ray cast
+        self._place()
         self.time = 0.0
-        self.robot = None
+        self._space: Any = None
 
     @property
     def walls(self):
@@ -91,14 +112,16 @@ class World:
         """The goal position of this episode (world frame) [m]."""
         return self.layout.goal
 
-    def _update_moving_segments(self) -> None:
-        for k, m in enumerate(self.movers):
-            x, y = m.body.position
-            c = m.corners + (x, y)
-            rows = self._moving[4 * k: 4 * k + 4]
-            rows[:, :2] = c
-            rows[:, 2:] = np.roll(c, -1, axis=0)
-        to_point_direction(self._moving, out=self._moving_pd)
+    @property
+    def n_movers(self) -> int:
+        """Number of people walking in this world."""
+        return int(self._walked.shape[0])
+
+    def _place(self) -> None:
+        if self.n_movers:
+            _walk(self._path, self._path_start, self._cum, self._total, self._walked,
+                  self.mover_sizes, self._centers, self._moving)
+            to_point_direction(self._moving, out=self.moving_pd)
 
     def moving_segments(self) -> NDArray[np.float64]:
         """Current edges of the movers, (4 K, 4) [m]; read-only view."""
@@ -106,32 +129,40 @@ class World:
         view.flags.writeable = False
         return view
 
-    def aim_movers(self, dt: float) -> list[tuple[float, float]]:
-        """Give every mover the velocity that walks it to its next path point in ``dt``
-        [s]; returns those points for `place_movers`."""
-        return [m.aim(dt) for m in self.movers]
+    @property
+    def mover_centers(self) -> NDArray[np.float64]:
+        """Current centres of the movers' boxes, (K, 2) [m]; read-only view."""
+        view = self._centers.view()
+        view.flags.writeable = False
+        return view
 
-    def place_movers(self, targets: list[tuple[float, float]]) -> None:
-        """Put the movers exactly on their path points after a step (no drift) and
-        refresh their ray-cast segments."""
-        for m, t in zip(self.movers, targets, strict=True):
-            m.body.position = t
-            self.space.reindex_shapes_for_body(m.body)
-        if self.movers:
-            self._update_moving_segments()
-
-    def step(self, dt: float, substeps: int) -> None:
-        """Advance physics by ``dt`` [s] in ``substeps`` pymunk steps; the robot (if any)
-        sets its own velocities through ``robot.before_substep``."""
-        targets = self.aim_movers(dt)
-        h = dt / substeps
-        robot = self.robot
-        for _ in range(substeps):
-            if robot is not None:
-                robot.before_substep(h)
-            self.space.step(h)
-        self.place_movers(targets)
+    def advance_movers(self, dt: float) -> None:
+        """Walk every mover on by ``speed * dt`` along its path; the sim time advances."""
+        if self.n_movers:
+            self._walked += self._speed * dt
+            self._place()
         self.time += dt
+
+    @property
+    def space(self) -> Any:
+        """This world as a pymunk space: static wall segments and the movers as kinematic
+        boxes at their current positions (the oracle for tests and the benchmark)."""
+        import pymunk  # only the oracle needs pymunk
+
+        if self._space is None:
+            space = pymunk.Space()
+            for ax, ay, bx, by in self.segments:
+                space.add(pymunk.Segment(space.static_body, (ax, ay), (bx, by), 0.0))
+            self._bodies = []
+            for size in self.mover_sizes:
+                body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+                space.add(body, pymunk.Poly.create_box(body, (size, size)))
+                self._bodies.append(body)
+            self._space = space
+        for body, (x, y) in zip(self._bodies, self._centers, strict=True):
+            body.position = (float(x), float(y))
+            self._space.reindex_shapes_for_body(body)
+        return self._space
 
     def cast(
         self, ox: ArrayLike, oy: ArrayLike, angles: ArrayLike, max_range: float
@@ -143,12 +174,15 @@ class World:
         """
         return self.grid.cast(ox, oy, angles, max_range, self._moving)
 
-    def cast_beams(self, px, py, pc, ps, beam_c, beam_s, diagonal, max_range, out_range,
-                   out_index) -> None:
-        """The hot path: `corridor_env.raycast.cast_rays` against this world's walls and
-        movers, from sensor poses (px, py, cos, sin) along sensor-frame beams."""
-        cast_rays(px, py, pc, ps, beam_c, beam_s, diagonal, max_range, self.grid,
-                  self._moving_pd, out_range, out_index)
+    def cast_beams(self, px, py, pc, ps, beam_c, beam_s, per_beam, max_range, out_range,
+                   out_index, sweep=None) -> None:
+        """`corridor_env.raycast.cast_rays` for scans in this world, from sensor poses
+        (px, py, cos, sin) along sensor-frame beams."""
+        n_scans = px.shape[0] // beam_c.shape[0] if per_beam else px.shape[0]
+        cast_rays(px, py, pc, ps, beam_c, beam_s, per_beam, max_range, self.grid,
+                  self.moving_pd, np.zeros(n_scans, np.int64),
+                  np.full(n_scans, self.moving_pd.shape[0], np.int64), out_range, out_index,
+                  sweep)
 
     def cast_pose(self, pose: Pose2D, angles: ArrayLike, max_range: float) -> NDArray[np.float64]:
         """Ranges [m] of beams at ``angles`` [rad] in the frame of sensor pose ``pose``."""
@@ -167,9 +201,6 @@ class World:
         return d
 
     def robot_velocity(self) -> tuple[float, float, float]:
-        """The robot's world-frame velocity (vx, vy [m/s], omega [rad/s]); zeros when no
-        robot drives in this world."""
-        if self.robot is None:
-            return 0.0, 0.0, 0.0
-        vx, vy = self.robot.body.velocity
-        return float(vx), float(vy), float(self.robot.body.angular_velocity)
+        """A bare world holds no robot: zero velocity (vx, vy [m/s], omega [rad/s]) for a
+        laser measuring in it (the core passes each robot's own velocity)."""
+        return 0.0, 0.0, 0.0

@@ -67,7 +67,7 @@ def test_out_of_range_action_is_clipped_to_motor_limit():
                       odometry_config={"slip": 0.0})
     env.reset(seed=0, options={"start": (2.0, 0.0, 0.0), "goal": (28.0, 0.0)})
     _, _, _, _, info = env.step([5.0, 5.0])
-    assert env.robot.wheel_speeds == (0.5, 0.5)
+    assert env.wheel_speeds == (0.5, 0.5)
     travelled = info["pose"].x - 2.0
     assert travelled == pytest.approx(0.5 * env.dt, rel=0.02)
 
@@ -78,7 +78,7 @@ def test_acceleration_limit_ramps_wheel_speed():
     speeds = []
     for _ in range(12):
         env.step([1.0, 1.0])
-        speeds.append(env.robot.wheel_speeds[0])
+        speeds.append(env.wheel_speeds[0])
     np.testing.assert_allclose(speeds[:10], 0.1 * np.arange(1, 11), atol=1e-12)
     assert speeds[-1] == 1.0
 

@@ -1,6 +1,7 @@
-"""The speed kernels give the old results bit for bit: the angular-sweep batch ray cast
-equals the grid walk, numba's normals equal numpy's stream, the vectorized quantizer
-equals the sensor model's formula, and a vector-env robot sees what the single env sees."""
+"""The speed kernels give exact results: the angular-sweep ray cast equals the grid walk bit
+for bit, a scan is the same alone and in a batch of robots with their own people, the
+quantizer equals the sensor model's formula, and a vector-env robot sees what the single env
+sees."""
 
 import math
 
@@ -13,15 +14,8 @@ from hypothesis import strategies as st
 from corridor_env import scenarios
 from corridor_env.env import CorridorEnv
 from corridor_env.geometry import Pose2D
-from corridor_env.lms200_model import (
-    _KERNEL_NORMALS,
-    LMS200Config,
-    SimulatedLMS200,
-    _quantize,
-    _standard_normal,
-)
+from corridor_env.lms200_model import LMS200Config, SimulatedLMS200, _quantize
 from corridor_env.raycast import (
-    _SWEEP_SEGMENTS_PER_BEAM,
     _cast_all,
     _sweep,
     _uniform_beams,
@@ -44,19 +38,26 @@ def sample_poses(world, rng, n):
     return np.column_stack([xy, rng.uniform(-math.pi, math.pi, len(xy))])
 
 
+def all_movers(n, moving):
+    """Every pose's world holds all of ``moving``."""
+    return np.zeros(n, np.int64), np.full(n, moving.shape[0], np.int64)
+
+
 def grid_and_sweep(world, laser, poses):
     n, b = len(poses), laser.config.n_beams
     args = (poses[:, 0].copy(), poses[:, 1].copy(), np.cos(poses[:, 2]), np.sin(poses[:, 2]),
             laser.beam_cos, laser.beam_sin)
     g = world.grid
+    lo, hi = all_movers(n, world.moving_pd)
     grid_r, grid_i = np.empty(n * b), np.empty(n * b, dtype=np.int64)
     _cast_all(*args, False, laser.cast_range, g.segments.shape[0], g.x0, g.y0, g.cell, g.nx,
-              g.ny, g.cell_start, g.cell_items, g.cell_segments, world._moving_pd, grid_r, grid_i)
+              g.ny, g.cell_start, g.cell_items, g.cell_segments, world.moving_pd, lo, hi,
+              grid_r, grid_i)
     a0, inv_inc = _uniform_beams(laser.beam_cos, laser.beam_sin)
     assert inv_inc > 0.0
     sweep_r, sweep_i = np.empty(n * b), np.empty(n * b, dtype=np.int64)
-    _sweep(*args, a0, inv_inc, laser.cast_range, g.point_direction, world._moving_pd, sweep_r,
-           sweep_i)
+    _sweep(*args, a0, inv_inc, laser.cast_range, g.point_direction, world.moving_pd, lo, hi,
+           sweep_r, sweep_i)
     return grid_r, grid_i, sweep_r, sweep_i
 
 
@@ -87,22 +88,32 @@ def test_sweep_matches_pymunk(x, y, theta):
             assert got == expected or abs(got - expected) <= 1e-9
 
 
-def test_batches_in_small_worlds_take_the_sweep_and_agree_with_single_scans():
-    world = World(scenarios.load("cluttered").sample(np.random.default_rng(2)))
+@pytest.mark.parametrize("name", ["cluttered", "university"])
+def test_a_scan_is_the_same_alone_and_in_a_batch_of_worlds(name):
+    # robots in worlds sharing the static grid, each with its own people: casting all of
+    # them at once gives each the bits it gets alone (sweep or grid walk alike)
+    scenario = scenarios.load(name)
+    worlds = [World(scenario.sample(np.random.default_rng(2)))]
+    worlds += [World(scenario.sample(np.random.default_rng(2)), grid=worlds[0].grid)
+               for _ in range(3)]
+    for k, w in enumerate(worlds):
+        w.advance_movers(1.7 * k)  # people elsewhere in each world
     laser = SimulatedLMS200()
-    n_segments = world.segments.shape[0] + world._moving_pd.shape[0]
-    assert n_segments <= _SWEEP_SEGMENTS_PER_BEAM * laser.config.n_beams  # sweep applies
-    poses = sample_poses(world, np.random.default_rng(5), 12)
-    n, b = len(poses), laser.config.n_beams
-    ranges, index = np.empty(n * b), np.empty(n * b, dtype=np.int64)
+    poses = sample_poses(worlds[0], np.random.default_rng(5), 4)[:4]
+    b = laser.config.n_beams
+    moving = np.concatenate([w.moving_pd for w in worlds])
+    counts = np.array([w.moving_pd.shape[0] for w in worlds])
+    hi = np.cumsum(counts)
+    lo = hi - counts
+    ranges, index = np.empty(4 * b), np.empty(4 * b, dtype=np.int64)
     cast_rays(poses[:, 0].copy(), poses[:, 1].copy(), np.cos(poses[:, 2]), np.sin(poses[:, 2]),
-              laser.beam_cos, laser.beam_sin, False, laser.cast_range, world.grid,
-              world._moving_pd, ranges, index)
-    for k, pose in enumerate(poses):  # one pose per call: the grid walk
+              laser.beam_cos, laser.beam_sin, False, laser.cast_range, worlds[0].grid, moving,
+              lo, hi, ranges, index, laser.sweep)
+    for k, (pose, world) in enumerate(zip(poses, worlds, strict=True)):
         one, one_index = np.empty(b), np.empty(b, dtype=np.int64)
-        cast_rays(pose[:1].copy(), pose[1:2].copy(), np.cos(pose[2:]), np.sin(pose[2:]),
-                  laser.beam_cos, laser.beam_sin, False, laser.cast_range, world.grid,
-                  world._moving_pd, one, one_index)
+        world.cast_beams(pose[:1].copy(), pose[1:2].copy(), np.cos(pose[2:]), np.sin(pose[2:]),
+                         laser.beam_cos, laser.beam_sin, False, laser.cast_range, one,
+                         one_index, laser.sweep)
         np.testing.assert_array_equal(ranges[k * b:(k + 1) * b], one)
         np.testing.assert_array_equal(index[k * b:(k + 1) * b], one_index)
 
@@ -113,15 +124,6 @@ def test_uneven_beams_are_not_swept():
     angles = np.linspace(-1.0, 1.0, 5)
     a0, inv_inc = _uniform_beams(np.cos(angles), np.sin(angles))
     assert a0 == pytest.approx(-1.0) and inv_inc == pytest.approx(2.0)
-
-
-@pytest.mark.parametrize("n", [1, 181, _KERNEL_NORMALS, 64 * 181])
-def test_normals_are_the_generators_own_stream(n):
-    ours, theirs = np.random.default_rng(9), np.random.default_rng(9)
-    got = np.empty(n)
-    _standard_normal(ours, got)
-    np.testing.assert_array_equal(got, theirs.standard_normal(n))
-    assert ours.random() == theirs.random()  # both generators moved on by the same draws
 
 
 def test_quantizer_equals_the_sensor_formula():
@@ -137,7 +139,9 @@ def test_quantizer_equals_the_sensor_formula():
     invalid = rng.random(true.shape) < 0.1
     step, range_max, sigma = 0.01, 81.82, 0.005
     r, obs = np.empty(true.shape), np.empty(true.shape, dtype=np.float32)
-    _quantize(true, bias, noise, sigma, step, range_max, invalid, r, obs)
+    shape = (n_rows, n_beams)
+    _quantize(true.reshape(shape), np.tile(bias, (n_rows, 1)), noise.reshape(shape), sigma, step,
+              range_max, invalid.reshape(shape), r.reshape(shape), obs.reshape(shape))
     v = np.floor((true + np.tile(bias, n_rows) + sigma * noise) / step + 0.5) * step
     v = np.where(v < 0.0, 0.0, v)
     expected = np.where(np.isfinite(true) & (v <= range_max), v, math.inf)
@@ -165,8 +169,8 @@ position = [28.0, 0.0]
 
 
 def test_vector_robot_sees_what_the_single_env_sees(tmp_path):
-    # no random errors: robot k of the vector env and the single env drive the same path
-    # and must read the same scans, the batch through the sweep, the env through the grid
+    # no random errors: every robot of the vector env drives the single env's path and
+    # reads the exact ranges rounded to 1 cm
     exact = {"laser_config": {"sigma": 0.0, "systematic_error": 0.0},
              "odometry_config": {"slip": 0.0, "wheel_diameter_error": 0.0,
                                  "track_width_error": 0.0}}
@@ -180,8 +184,9 @@ def test_vector_robot_sees_what_the_single_env_sees(tmp_path):
         vobs, _, _, _, vinfo = venv.step(np.tile(a, (3, 1)))
         obs, _, _, _, info = env.step(a)
         for k in range(3):
-            assert Pose2D(*vinfo["pose"][k]).is_close(info["pose"], atol=1e-9)
-            exact_k, _ = venv.laser.true_ranges(venv.world, Pose2D(*vinfo["pose"][k]))
+            np.testing.assert_array_equal(vinfo["pose"][k], info["pose"].as_array())
+            np.testing.assert_array_equal(vobs["scan"][k], obs["scan"])
+            exact_k, _ = venv.laser.true_ranges(venv.worlds[k], Pose2D(*vinfo["pose"][k]))
             expected = np.where(np.isfinite(exact_k), np.floor(exact_k / 0.01 + 0.5) * 0.01,
                                 venv.laser.config.range_max).astype(np.float32)
             np.testing.assert_array_equal(vobs["scan"][k], expected)
@@ -217,12 +222,13 @@ def test_sweep_equals_the_grid_walk_on_random_segment_soups(seed, n_segments):
     n, b = len(poses), laser.config.n_beams
     args = (poses[:, 0].copy(), poses[:, 1].copy(), np.cos(poses[:, 2]), np.sin(poses[:, 2]),
             laser.beam_cos, laser.beam_sin)
+    lo, hi = all_movers(n, moving)
     grid_r, grid_i = np.empty(n * b), np.empty(n * b, dtype=np.int64)
     _cast_all(*args, False, 20.0, grid.segments.shape[0], grid.x0, grid.y0, grid.cell, grid.nx,
-              grid.ny, grid.cell_start, grid.cell_items, grid.cell_segments, moving, grid_r,
-              grid_i)
+              grid.ny, grid.cell_start, grid.cell_items, grid.cell_segments, moving, lo, hi,
+              grid_r, grid_i)
     a0, inv_inc = _uniform_beams(laser.beam_cos, laser.beam_sin)
     sweep_r, sweep_i = np.empty(n * b), np.empty(n * b, dtype=np.int64)
-    _sweep(*args, a0, inv_inc, 20.0, grid.point_direction, moving, sweep_r, sweep_i)
+    _sweep(*args, a0, inv_inc, 20.0, grid.point_direction, moving, lo, hi, sweep_r, sweep_i)
     np.testing.assert_array_equal(sweep_r, grid_r)
     np.testing.assert_array_equal(sweep_i, grid_i)

@@ -8,7 +8,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from corridor_env.env import CorridorEnv
-from corridor_env.odometry import Odometry, OdometryConfig, WheelErrors
+from corridor_env.odometry import Odometry, OdometryConfig, WheelErrors, slip_factors
 
 NO_ERRORS = {"slip": 0.0, "wheel_diameter_error": 0.0, "track_width_error": 0.0}
 
@@ -17,21 +17,34 @@ NO_ERRORS = {"slip": 0.0, "wheel_diameter_error": 0.0, "track_width_error": 0.0}
 def test_encoder_counts_whole_ticks_of_the_wheel_rotation(v, steps, ticks):
     odo = Odometry(OdometryConfig(encoder_ticks=ticks), wheel_radius=0.1, track_width=0.45)
     for _ in range(steps):
-        odo.advance(v, v, 0.1)
+        odo.advance(np.array([[v, v]]), 0.1)
     exact = v * 0.1 * steps / 0.1 / (2 * math.pi / ticks)  # wheel rotation in ticks
-    assert odo.ticks[0] == odo.ticks[1]
-    assert exact - 1 - 1e-6 <= odo.ticks[0] <= exact + 1e-6  # whole ticks, rounded down
+    left, right = odo.ticks[0]
+    assert left == right
+    assert exact - 1 - 1e-6 <= left <= exact + 1e-6  # whole ticks, rounded down
     # straight driving: dead-reckoned distance is the tick count times the tick length
-    assert odo.x == pytest.approx(odo.ticks[0] * 2 * math.pi * 0.1 / ticks, abs=1e-9)
-    assert odo.y == pytest.approx(0.0, abs=1e-12) and odo.theta == 0.0
+    assert odo.x[0] == pytest.approx(left * 2 * math.pi * 0.1 / ticks, abs=1e-9)
+    assert odo.y[0] == pytest.approx(0.0, abs=1e-12) and odo.theta[0] == 0.0
 
 
 def test_turning_in_place_follows_the_nominal_track_width():
     odo = Odometry(OdometryConfig(encoder_ticks=100000), wheel_radius=0.1, track_width=0.5)
     for _ in range(10):
-        odo.advance(-0.25, 0.25, 0.1)
-    assert odo.theta == pytest.approx(0.5 / 0.5 * 1.0, abs=1e-4)
-    assert math.hypot(odo.x, odo.y) < 2 * math.pi * 0.1 / 100000  # under one tick
+        odo.advance(np.array([[-0.25, 0.25]]), 0.1)
+    assert odo.theta[0] == pytest.approx(0.5 / 0.5 * 1.0, abs=1e-4)
+    assert math.hypot(odo.x[0], odo.y[0]) < 2 * math.pi * 0.1 / 100000  # under one tick
+
+
+def test_robots_count_their_own_ticks():
+    odo = Odometry(OdometryConfig(encoder_ticks=360), 0.1, 0.45, n=3)
+    speeds = np.array([[0.2, 0.2], [0.0, 0.0], [-0.1, 0.3]])
+    for _ in range(5):
+        odo.advance(speeds, 0.1)
+    odo.advance(np.array([[1.0, 1.0]]), 0.1, np.array([1]))  # robot 1 alone
+    assert odo.ticks[1, 0] == odo.ticks[1, 1] > 0 and odo.ticks[0, 0] == odo.ticks[0, 1]
+    assert odo.theta[2] > 0.0 and odo.theta[0] == 0.0
+    odo.reset(np.array([2]))
+    assert odo.pose(2) == odo.pose(1).relative_to(odo.pose(1)) and odo.x[0] > 0.0
 
 
 def test_wheel_errors_are_drawn_from_the_generator_with_the_configured_spread():
@@ -45,9 +58,7 @@ def test_wheel_errors_are_drawn_from_the_generator_with_the_configured_spread():
 
 
 def test_slip_only_loses_ground_speed():
-    odo = Odometry(OdometryConfig(slip=0.05), 0.1, 0.45)
-    rng = np.random.default_rng(0)
-    f = np.array([odo.slip_factors(rng) for _ in range(500)])
+    f = slip_factors(OdometryConfig(slip=0.05), np.random.default_rng(0).standard_normal((500, 2)))
     assert np.all((f >= 0) & (f <= 1)) and f.mean() == pytest.approx(1 - 0.05 * math.sqrt(2 / math.pi), abs=0.005)
 
 
@@ -68,7 +79,7 @@ def test_without_errors_odometry_tracks_the_true_pose():
 
 def test_unequal_wheel_diameters_make_the_true_path_curve_while_odometry_stays_straight():
     env, info = drive_straight(slip=0.0, wheel_diameter_error=0.01, track_width_error=0.0)
-    e = env._wheel_errors
+    e = env.wheel_errors
     assert info["odom_pose"].y == pytest.approx(0.0, abs=1e-9)
     truth = info["pose"].relative_to(info["start_pose"])
     expected_turn = (e.right_scale - e.left_scale) * 0.8 / 0.45 * 6.0  # rad over 6 s

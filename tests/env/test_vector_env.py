@@ -59,7 +59,7 @@ def test_batched_scans_equal_the_world_ray_cast_at_each_pose():
         obs, *_, info = venv.step(np.full((5, 2), 0.3))
     laser = venv.laser
     for k in range(5):
-        exact, _ = laser.true_ranges(venv.world, Pose2D(*info["pose"][k]))
+        exact, _ = laser.true_ranges(venv.worlds[k], Pose2D(*info["pose"][k]))
         ok = np.isfinite(exact)
         assert np.all(np.abs(obs["scan"][k][ok] - exact[ok]) <= 0.005 + 1e-5)
 
@@ -114,8 +114,8 @@ def test_bad_batched_actions_raise(bad):
 def test_constructor_validates():
     with pytest.raises(ValueError, match="num_envs"):
         CorridorVectorEnv(0)
-    with pytest.raises(ValueError, match="render"):
-        CorridorVectorEnv(2, render_mode="human")
+    with pytest.raises(ValueError, match="render_mode"):
+        CorridorVectorEnv(2, render_mode="ascii")
     with pytest.raises(ValueError, match="max_episode_steps"):
         CorridorVectorEnv(2, max_episode_steps=0)
     assert math.isclose(CorridorVectorEnv(2).dt, 0.1)
@@ -131,3 +131,66 @@ def test_every_sensor_effect_works_batched():
     assert venv.observation_space.contains(obs)
     # dazzle/weak echoes read range_max in the observation
     assert (obs["scan"] == np.float32(venv.scan_geometry.range_max)).sum() > 10
+
+
+def test_per_sub_env_reset_options():
+    venv = CorridorVectorEnv(3, scenario="straight")
+    starts = [(3.0, 0.0, 0.0), None, Pose2D(6.0, 0.2, 0.1)]
+    obs, info = venv.reset(seed=0, options={"start": starts, "goal": [(20.0, 0.0), None, None],
+                                            "scenario": ["straight", "straight", "u_trap"]})
+    assert Pose2D(*info["pose"][0]).is_close(Pose2D(3.0, 0.0, 0.0))
+    assert Pose2D(*info["pose"][2]).is_close(Pose2D(6.0, 0.2, 0.1))
+    assert tuple(venv.worlds[0].goal) == (20.0, 0.0)
+    assert [w.layout for w in venv.worlds][2] is venv.core.layouts[2]
+    assert venv.core.scenarios[2].name == "u_trap" and venv.core.scenarios[1].name == "straight"
+    # the same option for all sub-envs, and a partial reset that keeps the others
+    obs, info = venv.reset(options={"start": (4.0, 0.0, 0.0)})
+    assert np.allclose(info["pose"][:, 0], 4.0)
+    before = obs["scan"].copy()
+    for _ in range(3):
+        obs, *_ = venv.step(np.full((3, 2), 0.5))
+    moved = obs["scan"].copy()
+    obs, info = venv.reset(options={"reset_mask": [True, False, False], "start": (4.0, 0.0, 0.0)})
+    np.testing.assert_array_equal(obs["scan"][1:], moved[1:])
+    assert info["pose"][0, 0] == 4.0 and not np.array_equal(obs["scan"][0], before[0])
+    with pytest.raises(ValueError, match="one value or a sequence of 3"):
+        venv.reset(options={"start": [(1.0, 0.0, 0.0)] * 2})
+    with pytest.raises(ValueError, match="reset_mask"):
+        venv.reset(options={"reset_mask": [True]})
+
+
+def test_seed_lists_and_none_seed_the_sub_envs():
+    a = CorridorVectorEnv(2, scenario="cluttered")
+    b = CorridorVectorEnv(2, scenario="cluttered")
+    _, ia = a.reset(seed=[7, 9])
+    _, ib = b.reset(seed=7)
+    np.testing.assert_array_equal(ia["pose"][0], ib["pose"][0])
+    assert not np.array_equal(ia["pose"][1], ib["pose"][1])  # seed 9, not 8
+    with pytest.raises(ValueError, match="2 entries"):
+        a.reset(seed=[1, 2, 3])
+
+
+def test_several_lasers_and_only_simulated_ones():
+    from corridor_env.lms200_model import LMS200Config, SimulatedLMS200
+
+    back = SimulatedLMS200(LMS200Config(mount=(-0.25, 0.0, math.pi)))
+    venv = CorridorVectorEnv(2, laser=[None, back])
+    obs, info = venv.reset(seed=0, options={"start": (10.0, 0.0, 0.0)})
+    assert obs["scan_1"].shape == (2, 181) and info["scan_1"].shape == (2, 181)
+    assert obs["scan_1"][0, 90] == pytest.approx(10.0 - 0.25, abs=0.1)
+    with pytest.raises(ValueError, match="simulates its lasers"):
+        CorridorVectorEnv(2, laser="lms200:/dev/nothing")
+
+
+def test_render_one_sub_env_or_a_grid():
+    venv = CorridorVectorEnv(4, scenario="l_turn", render_mode="rgb_array")
+    venv.reset(seed=0)
+    one = venv.render(envs=2)
+    assert one.dtype == np.uint8 and one.shape[1] == 900
+    grid = venv.render()
+    assert grid.shape[1] == 2 * 302 and grid.shape[0] > one.shape[0] / 3
+    colours = {tuple(c) for c in grid.reshape(-1, 3)[::5]}
+    assert (40, 110, 200) in colours and (30, 30, 30) in colours
+    with pytest.raises(ValueError, match="indices"):
+        venv.render(envs=[5])
+    venv.close()

@@ -28,13 +28,13 @@ def test_a_person_walks_along_the_path_and_is_seen_by_the_laser():
     world = World(scenarios.from_mapping(PERSON))
     corners0 = world.moving_segments()[:, :2].copy()
     for _ in range(10):
-        world.step(0.1, 2)
+        world.advance_movers(0.1)
     moved = world.moving_segments()[:, :2] - corners0
     np.testing.assert_allclose(moved, np.tile([-1.0, 0.0], (4, 1)), atol=1e-9)
     r, index = world.cast(0.5, 0.0, [0.0], 30.0)  # looking down the corridor
     assert r[0] == pytest.approx(9.0 - 0.2 - 0.5) and index[0] >= len(world.segments)
     for _ in range(90):  # 9 s more, 10 m walked: 8 m to x = 2, then 2 m back
-        world.step(0.1, 2)
+        world.advance_movers(0.1)
     x = world.moving_segments()[:, 0].mean()
     assert x == pytest.approx(4.0, abs=1e-6)
 
