@@ -30,7 +30,7 @@ import dataclasses
 import math
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -41,14 +41,29 @@ from corridor_env.episode import STAGES, EpisodeResult, Trace
 from corridor_env.episode_plots import animate_episode, plot_episode
 from corridor_env.geometry import Pose2D
 from corridor_env.loop_cli import build_parser, main
-from corridor_env.platform import Body, Platform, PlatformFault, Task, make_platform
+from corridor_env.platform import Body, Platform, PlatformFault, Reading, Task, make_platform
 from corridor_env.recorder import Recorder
 
-__all__ = ["GROUND_TRUTH", "LoopConfig", "Trace", "EpisodeResult", "run_episode", "run_on",
-           "plot_episode", "animate_episode", "main", "build_parser", "STAGES"]
+__all__ = ["GROUND_TRUTH", "LoopConfig", "Step", "Trace", "EpisodeResult", "run_episode",
+           "run_on", "plot_episode", "animate_episode", "main", "build_parser", "STAGES"]
 
 GROUND_TRUTH = "ground_truth"
 """The oracle localizer name: the planner is given the true pose (planner comparisons)."""
+
+
+@dataclass(frozen=True, eq=False)
+class Step:
+    """What an ``observer`` of `run_episode` is called with after every reading (the
+    first one after reset too): the episode's `Task`, the lasers' ``mounts``, the
+    platform's `Reading`, the localizer's ``estimate`` and the planner's ``command``
+    (`planners.Command`) that led to the reading (None at the start and in open loop)."""
+
+    task: Task
+    mounts: tuple[Pose2D, ...]
+    reading: Reading
+    estimate: Pose2D
+    command: Any = None
+
 
 @dataclass(frozen=True)
 class LoopConfig:
@@ -123,28 +138,31 @@ class LoopConfig:
 
 
 def run_episode(config: LoopConfig | Mapping[str, Any] | None = None, *, env: Any = None,
-                **overrides: Any) -> EpisodeResult:
+                observer: Callable[[Step], None] | None = None, **overrides: Any
+                ) -> EpisodeResult:
     """Run one closed-loop episode and return its `EpisodeResult`.
 
     ``config`` (a `LoopConfig` or a mapping) and keyword ``overrides`` set the episode,
     e.g. ``run_episode(scenario="u_trap", planner="wavefront", seed=3)``. The platform
     ``config.platform`` names is made and closed here; for the ``sim`` platform ``env``
     may be an existing ``corridor_env/Corridor-v0`` env to reuse (its scenario is then
-    switched to ``config.scenario`` at reset).
+    switched to ``config.scenario`` at reset). ``observer``: called with a `Step` after
+    every reading (a live view, `corridor_env.live.LiveView`).
     """
     cfg = build(LoopConfig, config, **overrides)
     platform = make_platform(cfg, env=env)
     try:
-        return _run(cfg, platform, None)
+        return _run(cfg, platform, None, observer)
     finally:
         platform.close()  # on the hardware platforms this also stops the robot
 
 
 def run_on(platform: Platform, config: LoopConfig | Mapping[str, Any] | None = None, *,
-           localizer_object: Any = None, **overrides: Any) -> EpisodeResult:
+           localizer_object: Any = None, observer: Callable[[Step], None] | None = None,
+           **overrides: Any) -> EpisodeResult:
     """`run_episode` on an open ``platform`` (not closed here). ``localizer_object``: a
     localizer to use instead of the one the config names (a replay of a given object)."""
-    return _run(build(LoopConfig, config, **overrides), platform, localizer_object)
+    return _run(build(LoopConfig, config, **overrides), platform, localizer_object, observer)
 
 
 def _make_localizer(cfg: LoopConfig, mount: Pose2D, platform: Platform) -> Any:
@@ -199,7 +217,8 @@ def _controller(cfg: LoopConfig, body: Body) -> Any:
     return planners.Controller(**{**defaults, **cfg.controller_params})
 
 
-def _run(cfg: LoopConfig, platform: Platform, localizer: Any) -> EpisodeResult:
+def _run(cfg: LoopConfig, platform: Platform, localizer: Any,
+         observer: Callable[[Step], None] | None = None) -> EpisodeResult:
     task, reading = platform.reset(cfg.seed, cfg.start, cfg.goal)
     mount = platform.mounts[0]
     start, goal = task.start, task.goal
@@ -223,13 +242,15 @@ def _run(cfg: LoopConfig, platform: Platform, localizer: Any) -> EpisodeResult:
     extra = platform.stages
 
     def record(command: tuple[float, float], stuck: bool, wheels: tuple[float, float],
-               times: tuple[float, float, float, float]) -> None:
+               times: tuple[float, float, float, float], plan: Any = None) -> None:
         pose, collision, clearance = truth_of(reading)
         rows.append((reading.time, pose, estimate.as_array(), reading.odom.as_array(), ok,
                      reason, np.asarray(reading.scans[0].ranges), command, stuck, wheels, collision,
                      clearance, times, tuple(reading.timing.get(s, 0.0) for s in extra)))
         if recorder is not None:
             recorder.write(reading, estimate)
+        if observer is not None:
+            observer(Step(task, platform.mounts, reading, estimate, plan))
 
     outcome, stuck_reason, fault, reached_at = "time limit", "", "", None
     try:
@@ -268,7 +289,7 @@ def _run(cfg: LoopConfig, platform: Platform, localizer: Any) -> EpisodeResult:
                 estimate, ok, reason = est.pose, est.ok, est.reason
             t4 = time.perf_counter()
             record(velocity, False if cmd is None else cmd.stuck, (left, right),
-                   (t4 - t3, t1 - t0, t2 - t1, t3 - t2))
+                   (t4 - t3, t1 - t0, t2 - t1, t3 - t2), cmd)
             truth = reading.truth
             if truth is not None and truth.collision:
                 outcome = "collision"

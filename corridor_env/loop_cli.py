@@ -11,6 +11,7 @@ from typing import Any
 from corridor_env.cli import (
     ArgumentParser,
     add_version,
+    non_negative_float,
     non_negative_int,
     planner_name,
     positive_int,
@@ -74,7 +75,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR",
                    help="save episode.json, episode.clf (CARMEN) and TUM files here")
     p.add_argument("--overwrite", action="store_true",
-                   help="replace existing --plot, --animate and --out files (default: refuse)")
+                   help="replace existing --plot, --animate, --out and --mcap files "
+                        "(default: refuse)")
+    live = p.add_argument_group("live view in Foxglove (corridor_env.live)")
+    live.add_argument("--foxglove", action="store_true",
+                      help="serve a Foxglove WebSocket while the episode runs (open it in "
+                           "Foxglove: Open connection, ws://HOST:PORT)")
+    live.add_argument("--foxglove-host", default="127.0.0.1", metavar="HOST",
+                      help="address to bind (default: %(default)s, this machine only; "
+                           "0.0.0.0 for every interface)")
+    live.add_argument("--foxglove-port", type=non_negative_int, default=8765, metavar="PORT",
+                      help="port to serve (0: any free one; default: %(default)s)")
+    live.add_argument("--foxglove-speed", type=non_negative_float, default=1.0, metavar="X",
+                      help="pace the episode at X times real time (0: as fast as it runs; "
+                           "default: %(default)s)")
+    live.add_argument("--foxglove-wait", type=non_negative_float, default=0.0, metavar="S",
+                      help="wait up to S seconds for Foxglove to subscribe before starting")
+    live.add_argument("--mcap", metavar="FILE",
+                      help="write the live view's messages to this MCAP file (with or without "
+                           "--foxglove)")
     return p
 
 
@@ -85,8 +104,26 @@ def _check_outputs(args: argparse.Namespace) -> None:
         files += saved_paths(args.out)
     for f in files:
         new_path(f, args.overwrite)
+    if args.mcap:
+        new_path(args.mcap, args.overwrite)
     if args.record:
         new_path(args.record)  # the recorder never replaces a log
+
+
+def _live_view(args: argparse.Namespace) -> Any:
+    """The `corridor_env.live.LiveView` that ``--foxglove`` / ``--mcap`` ask for, or None."""
+    if not (args.foxglove or args.mcap):
+        return None
+    from corridor_env.live import LiveView
+
+    live = LiveView(port=args.foxglove_port if args.foxglove else None, host=args.foxglove_host,
+                    mcap=args.mcap, overwrite=args.overwrite,
+                    speed=args.foxglove_speed if args.foxglove else 0.0,
+                    wait_s=args.foxglove_wait)
+    if live.url:
+        print(f"foxglove: serving {live.url} (Foxglove: Open connection, Foxglove WebSocket)",
+              file=sys.stderr, flush=True)
+    return live
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -104,6 +141,7 @@ def _main(args: argparse.Namespace) -> int:
     localizer_params = _parse_params(args.localizer_param, "--localizer-param")
     platform_params = _parse_params(args.platform_param, "--platform-param")
     _check_outputs(args)
+    live = _live_view(args)
     try:
         result = run_episode(
             scenario=args.scenario, localizer=args.localizer,
@@ -111,11 +149,14 @@ def _main(args: argparse.Namespace) -> int:
             seed=args.seed, goal=args.goal, use_map=args.use_map, max_steps=args.max_steps,
             planner_params=planner_params, localizer_params=localizer_params,
             render_mode="human" if args.render else None, platform=args.platform,
-            platform_params=platform_params, record=args.record,
+            platform_params=platform_params, record=args.record, observer=live,
         )
     except PlatformFault as err:  # the platform could not start (no bus, no laser)
         print(f"{PROG}: error: {err}", file=sys.stderr)
         return 1
+    finally:
+        if live is not None:
+            live.close()
     saved = result.save_all(args.out, overwrite=args.overwrite) if args.out else []
     if args.plot:
         saved.append(plot_episode(result, args.plot, overwrite=args.overwrite))
