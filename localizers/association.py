@@ -19,7 +19,12 @@ moved by the prior, may lie from the previous one. Among valid second pairs the 
 one that crosses the reference (angle at least ``min_crossing`` apart, both segments at
 least ``min_crossing_length`` long, since a short crossing segment's direction error moves
 the lines' intersection along the reference) is preferred, so the matched lines fix both
-translation components whenever the maps allow it; the thesis leaves this choice open.
+translation components whenever the maps allow it; the thesis leaves this choice open
+(``prefer_crossing=False``: the longest valid second pair).
+
+``reference="random"`` is the thesis's reference choice (3.8: "the end points of this
+reference line are selected randomly"): the candidate reference pairs are tried in an order
+drawn from the caller's Generator instead of longest first.
 """
 
 from __future__ import annotations
@@ -31,11 +36,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from corridor_env.config import require_non_negative, require_positive, require_range
+from corridor_env.config import require_in, require_non_negative, require_positive, require_range
 from corridor_env.geometry import Pose2D
 from localizers.features.segment import LineSegment, segments_array
 
-__all__ = ["AssociationParams", "Association", "distance_angle"]
+__all__ = ["AssociationParams", "Association", "distance_angle", "REFERENCES"]
+
+REFERENCES = ("longest", "random")
 
 
 @dataclass(frozen=True)
@@ -46,7 +53,10 @@ class AssociationParams:
     of a segment's direction between the maps (pi: no gate). ``max_offset`` [m]: largest
     distance between a previous segment and the prior-moved current one (inf: no gate).
     ``min_crossing`` [rad]: angle from which a second pair counts as crossing the
-    reference. ``min_crossing_length`` [m]: the length a crossing pair needs to be preferred."""
+    reference. ``min_crossing_length`` [m]: the length a crossing pair needs to be preferred.
+    ``prefer_crossing``: prefer a second pair that crosses the reference (False: the
+    longest valid one). ``reference``: ``"longest"`` (candidate references tried longest
+    first) or ``"random"`` (in random order, the thesis)."""
 
     length_tolerance: float = 0.5
     length_ratio: float = 0.0
@@ -55,9 +65,13 @@ class AssociationParams:
     max_offset: float = 0.5
     min_crossing: float = math.radians(20.0)
     min_crossing_length: float = 1.0
+    prefer_crossing: bool = True
+    reference: str = "longest"
 
     def __post_init__(self) -> None:
         require_positive(self, "length_tolerance", "angle_tolerance")
+        require_in(self, "reference", REFERENCES)
+        require_in(self, "prefer_crossing", (True, False))
         require_non_negative(self, "min_crossing_length", "length_ratio")
         require_range(self, "max_rotation", 0.0, math.pi)
         require_range(self, "min_crossing", 0.0, math.pi / 2)
@@ -95,10 +109,12 @@ def distance_angle(
     current: Sequence[LineSegment],
     params: AssociationParams = AssociationParams(),
     prior: Pose2D | None = None,
+    rng: np.random.Generator | None = None,
 ) -> Association | None:
     """Associate two local maps by D&A; None when no valid reference and second pair
     exist. ``prior``: the expected motion (current robot pose in the previous frame), for
-    the ``max_offset`` gate; None skips that gate."""
+    the ``max_offset`` gate; None skips that gate. ``rng``: the Generator the random
+    reference order is drawn from (needed with ``reference="random"``)."""
     if len(previous) < 2 or len(current) < 2:
         return None
     pa, pb = segments_array(previous), segments_array(current)
@@ -119,18 +135,24 @@ def distance_angle(
     size = la[cand_i] + lb[cand_j]
     order = np.lexsort((cand_j, cand_i, -size))  # longest first, ties by index
     cand_i, cand_j, size = cand_i[order], cand_j[order], size[order]
+    references = np.arange(cand_i.size)
+    if params.reference == "random":
+        if rng is None:
+            raise ValueError("distance_angle with reference='random' needs rng")
+        references = rng.permutation(cand_i.size)
     sin_min = math.sin(params.min_crossing)
-    for i, j in zip(cand_i, cand_j, strict=True):
+    for r in references:
+        i, j = cand_i[r], cand_j[r]
         valid = (cand_i != i) & (cand_j != j)
         valid &= np.abs(_wrap(turn[cand_i, cand_j] - turn[i, j])) < params.angle_tolerance
         if not valid.any():
             continue  # step 4: the reference is wrong; try the next one
         crossing = valid & (np.abs(np.sin(aa[cand_i] - aa[i])) >= sin_min)
         crossing &= np.minimum(la[cand_i], lb[cand_j]) >= params.min_crossing_length
-        pick = crossing if crossing.any() else valid
+        pick = crossing if crossing.any() and params.prefer_crossing else valid
         k = int(np.argmax(pick))  # candidates are sorted longest first
         return Association(
             pairs=((int(i), int(j)), (int(cand_i[k]), int(cand_j[k]))),
-            crossing=bool(crossing.any()),
+            crossing=bool(crossing[k]),
         )
     return None

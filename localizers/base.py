@@ -20,6 +20,9 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar
 
+import numpy as np
+from numpy.typing import NDArray
+
 from corridor_env.config import build
 from corridor_env.geometry import Pose2D, Scan
 
@@ -36,6 +39,9 @@ class Estimate:
     ``unobservable``: robot-frame directions (``"x"``, ``"y"``, ``"theta"``) the scan
     could not determine, which were taken from odometry (or left unchanged).
     ``elapsed_s`` [s]: wall time of the update. ``info``: method-specific figures.
+    ``covariance``: the 3x3 covariance of ``pose`` as ``(x [m], y [m], theta [rad])`` in
+    the map frame, or None when the method does not estimate one; a direction the scan
+    could not fix carries the odometry's variance (or a very large one without odometry).
     """
 
     pose: Pose2D
@@ -45,6 +51,7 @@ class Estimate:
     unobservable: tuple[str, ...] = ()
     elapsed_s: float = 0.0
     info: dict[str, Any] = field(default_factory=dict)
+    covariance: NDArray[np.float64] | None = None
 
 
 class Localizer(ABC):

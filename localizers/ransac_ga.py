@@ -2,68 +2,88 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
-from corridor_env.config import require_range
-from corridor_env.geometry import Pose2D, Scan
+from corridor_env.config import require_in
+from corridor_env.geometry import Pose2D
 from localizers.features.ransac import RansacParams, ransac_lines
-from localizers.features.segment import LineSegment, scan_points
+from localizers.features.segment import LineSegment
 from localizers.genetic import GAParams, PairObjective, minimize_ga
 from localizers.line_matching import LineMatchingLocalizer, LineMatchingParams, subset_params
+from localizers.matlab_ga import MatlabGAParams, minimize_matlab_ga
 
-__all__ = ["RansacGALocalizer", "RansacGAParams"]
+__all__ = ["RansacGALocalizer", "RansacGAParams", "THESIS_RANSAC_GA"]
 
 
 @dataclass(frozen=True)
-class RansacGAParams(GAParams, RansacParams, LineMatchingParams):
-    """Method 2 settings, one flat set of keywords: the D&A and gating fields of
-    `LineMatchingParams`, the RANSAC fields of `localizers.features.ransac.RansacParams`
-    (``threshold`` 0.05 m and ``min_points`` 20 as in the thesis), the GA fields of
-    `localizers.genetic.GAParams` (the fields keep that order: dataclass fields are
-    collected from the last base first), and ``seed``: the seed of the localizer's own
-    Generator, renewed at every reset, so the same seed gives the same estimates.
+class RansacGAParams(MatlabGAParams, GAParams, RansacParams, LineMatchingParams):
+    """Method 2 settings, one flat set of keywords: the D&A, gating, fusion and ``seed``
+    fields of `LineMatchingParams`, the RANSAC fields of
+    `localizers.features.ransac.RansacParams` (``threshold`` 0.05 m and ``min_points`` 20 as
+    in the thesis), the GA fields of `localizers.genetic.GAParams` and those of
+    `localizers.matlab_ga.MatlabGAParams` (the fields keep that order: dataclass fields
+    are collected from the last base first). ``solver``: ``"ga"``, the project's GA started
+    around the odometry prior, or ``"matlab_ga"``, Matlab ``ga``'s defaults over the search
+    box (the thesis).
 
-    Defaults that differ from the bases': ``length_tolerance`` [m] 1.0, the thesis's value
-    in its D&A experiment (a RANSAC line's extent varies more between scans than a split &
-    merge segment's), and ``max_gap`` [m] 2.0. The RANSAC and GA parts are validated, with
-    their own messages, as the ``ransac`` and ``ga`` attributes."""
+    Defaults that differ from the bases': ``length_tolerance`` [m] 1.0 (a RANSAC line's
+    extent varies more between scans than a split & merge segment's), and ``max_gap`` [m]
+    2.0. The RANSAC and GA parts are validated, with their own messages, as the
+    ``ransac``, ``ga`` and ``matlab_ga`` attributes."""
 
     length_tolerance: float = 1.0
     max_gap: float = 2.0
-    seed: int = 0
+    solver: str = "ga"
 
     def __post_init__(self) -> None:
         LineMatchingParams.__post_init__(self)  # not super() (GAParams'): ga/ransac check below
         object.__setattr__(self, "ransac", subset_params(RansacParams, self))
         object.__setattr__(self, "ga", subset_params(GAParams, self))
-        require_range(self, "seed", 0, 2**63 - 1)
+        object.__setattr__(self, "matlab_ga", subset_params(MatlabGAParams, self))
+        require_in(self, "solver", ("ga", "matlab_ga"))
+
+
+THESIS_RANSAC_GA: dict[str, Any] = {
+    "use_odometry": False, "fuse": False,                   # 2.1: laser only
+    "threshold": 0.05, "min_points": 20,                    # 4.2: epsilon 5 cm, 20 points
+    "refit": False, "max_gap": math.inf, "pick": "first",   # 4.1 steps 2 and 6
+    "length_tolerance": 0.01, "length_ratio": 0.0,          # eq. 3.9, delta_L = 1 cm
+    "max_rotation": math.pi, "max_offset": math.inf, "prefer_crossing": False,
+    "reference": "random",                                  # 3.8
+    "pairs": "end_points", "solver": "matlab_ga", "max_jump": math.inf,  # 4.4, 4.5
+}
+"""The thesis profile (thresholds in the thesis's centimetres read in metres)."""
 
 
 class RansacGALocalizer(LineMatchingLocalizer):
     """RANSAC features (4.1), D&A association (3.6, 4.4), and the genetic algorithm
-    minimizing eq. 4.2 over the matched points (4.5), composed onto the pose (3.3-3.8).
+    minimizing eq. 4.2 over the matched points (4.5), fused with odometry and composed
+    onto the pose (3.3-3.8).
 
     Parallel matched walls leave the along-wall translation unobservable: the matched
     points then carry the odometry's along-wall motion (zero without odometry), and the
-    direction is named in ``Estimate.unobservable``.
+    direction is named in ``Estimate.unobservable``. ``profile="thesis"`` gives
+    `THESIS_RANSAC_GA`.
     """
 
     name: ClassVar[str] = "ransac_ga"
     Params: ClassVar[type] = RansacGAParams
+    THESIS: ClassVar[dict[str, Any]] = THESIS_RANSAC_GA
 
-    def _reset(self, scan: Scan, pose: Pose2D) -> None:
-        self._rng = np.random.default_rng(self.params.seed)
-        super()._reset(scan, pose)
-
-    def _extract(self, scan: Scan) -> tuple[LineSegment, ...]:
-        points, beams = scan_points(scan)
+    def _extract(self, points: NDArray[np.float64], beams: NDArray[np.intp]
+                 ) -> tuple[LineSegment, ...]:
         return ransac_lines(points, self._rng, self.params.ransac, beams=beams)
 
     def _solve(self, q: NDArray[np.float64], p: NDArray[np.float64], prior: Pose2D
                ) -> tuple[Pose2D, dict[str, Any]]:
-        result = minimize_ga(PairObjective(p, q), prior, self._rng, self.params.ga)
+        objective = PairObjective(p, q)
+        if self.params.solver == "matlab_ga":
+            result = minimize_matlab_ga(objective, self._rng, self.params.matlab_ga)
+        else:
+            result = minimize_ga(objective, prior, self._rng, self.params.ga)
         return result.motion, {"objective": result.objective, "generations": result.generations}

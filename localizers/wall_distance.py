@@ -47,15 +47,19 @@ import math
 from dataclasses import dataclass
 from typing import ClassVar
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
+from scipy.special import chdtri
 
-from corridor_env.config import require_positive, require_range
+from corridor_env.config import require_in, require_non_negative, require_positive, require_range
 from corridor_env.geometry import Pose2D, Scan, wrap_angle
-from localizers.base import Estimate, Localizer
+from localizers.base import Estimate
 from localizers.features.neighbours import neighbour_counts
 from localizers.features.segment import fit_line, scan_points
+from localizers.fusion import UNSEEN_VARIANCE, FusionParams, odometry_covariance, propagate
 from localizers.mounting import as_mount, sensor_motion
+from localizers.profiles import ProfiledLocalizer
 
 __all__ = ["Wall", "WallDistanceLocalizer", "WallDistanceParams", "point_line_distance"]
 
@@ -64,8 +68,9 @@ _HALF_PI = 0.5 * math.pi
 
 
 @dataclass(frozen=True)
-class WallDistanceParams:
-    """Method 3 settings.
+class WallDistanceParams(FusionParams):
+    """Method 3 settings (the odometry and fusion fields are those of
+    `localizers.fusion.FusionParams`).
 
     ``neighbour_radius`` [m], ``neighbour_beams``, ``min_neighbours``: irrelevant-point
     elimination (5.1). ``heading_tolerance`` [rad]: |psi| below it uses the parallel
@@ -82,7 +87,12 @@ class WallDistanceParams:
     what counts as a wall. ``max_wall_jump`` [m]: a wall distance that puts the robot
     farther than this from the odometry's prediction is not used; ``wall_change_scans``
     such scans in a row mean a different wall, which is then measured from anew.
-    ``laser_mount``: the sensor's pose in the robot frame.
+    ``laser_mount``: the sensor's pose in the robot frame. ``search``: the turned
+    procedure's line generation, ``"nested"`` (the thesis's nested loops over m, k and the
+    points: every line with at least ``min_wall_points`` points is a wall) or
+    ``"histogram"`` (the points binned by their normal offset for each slope, the best bin
+    per category). ``opposite_wall``: the most appropriate opposite wall, the
+    ``"longest"`` or the ``"most_distant"`` (5.2.2.1.1 offers both).
     """
 
     neighbour_radius: float = 0.3
@@ -101,12 +111,21 @@ class WallDistanceParams:
     max_wall_jump: float = 0.1
     wall_change_scans: int = 3
     laser_mount: Pose2D = Pose2D()
+    search: str = "histogram"
+    opposite_wall: str = "longest"
 
     def __post_init__(self) -> None:
+        FusionParams.__post_init__(self)
         as_mount(self)
-        require_positive(self, "neighbour_radius", "neighbour_beams", "heading_tolerance",
-                         "slope_range", "slope_baseline", "slope_threshold", "wall_gap",
-                         "search_range", "min_wall_length", "max_wall_jump")
+        require_positive(self, "neighbour_radius", "heading_tolerance",
+                         "slope_range", "slope_threshold", "wall_gap",
+                         "search_range", "min_wall_length")
+        require_non_negative(self, "neighbour_beams", "slope_baseline")
+        if not self.max_wall_jump > 0.0:  # inf allowed: no test
+            raise ValueError(f"WallDistanceParams.max_wall_jump must be > 0 m (inf: no test), "
+                             f"got {self.max_wall_jump!r}")
+        require_in(self, "search", ("nested", "histogram"))
+        require_in(self, "opposite_wall", ("longest", "most_distant"))
         require_range(self, "min_neighbours", 0, 100_000)
         require_range(self, "min_wall_points", 2, 100_000)
         require_range(self, "max_beam_gap", 1, 100_000)
@@ -136,6 +155,7 @@ class Wall:
     start: tuple[float, float]
     end: tuple[float, float]
     n_points: int
+    rms: float = 0.0
 
     @property
     def length(self) -> float:
@@ -172,7 +192,9 @@ def _make_wall(category: str, pts: NDArray[np.float64], tolerance: float) -> Wal
         m = math.tan(angle)
         k = centre[1] - m * centre[0]
     distance = point_line_distance(m, k) if math.isfinite(m) else abs(float(centre[0]))
-    return Wall(category, (m, k), distance, angle, (a[0], a[1]), (b[0], b[1]), len(pts))
+    rel = pts - centre
+    rms = float(np.sqrt(np.mean((u[0] * rel[:, 1] - u[1] * rel[:, 0]) ** 2)))
+    return Wall(category, (m, k), distance, angle, (a[0], a[1]), (b[0], b[1]), len(pts), rms)
 
 
 def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
@@ -181,15 +203,57 @@ def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
     return list(zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True))
 
 
-class WallDistanceLocalizer(Localizer):
+# Hand-written kernel: the thesis's nested loops (slopes x offsets x points) are ~3 million
+# point tests per scan, seconds in Python; compiled, a few milliseconds.
+@numba.njit(cache=True)
+def _nested_search(x: NDArray[np.float64], y: NDArray[np.float64], phi: NDArray[np.float64],
+                   k_low: float, k_step: float, n_k: int
+                   ) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
+    """For every direction ``phi`` and normal offset ``k_low + i k_step``: how many points
+    lie within half a step of the line, and the extent [m] of those points along it."""
+    counts = np.zeros((phi.size, n_k), dtype=np.intp)
+    extent = np.zeros((phi.size, n_k))
+    for a in range(phi.size):
+        c, s = math.cos(phi[a]), math.sin(phi[a])
+        for i in range(n_k):
+            k = k_low + i * k_step
+            lo, hi = math.inf, -math.inf
+            n = 0
+            for j in range(x.size):
+                if abs(-s * x[j] + c * y[j] - k) <= 0.5 * k_step:
+                    n += 1
+                    along = c * x[j] + s * y[j]
+                    lo = min(lo, along)
+                    hi = max(hi, along)
+            counts[a, i] = n
+            extent[a, i] = hi - lo if n > 0 else 0.0
+    return counts, extent
+
+
+THESIS_WALL_DISTANCE: dict[str, object] = {
+    "use_odometry": False, "fuse": False,          # 2.1: laser only; direction from the
+                                                    # previous laser estimate (5.2.1)
+    "neighbour_beams": 0.0,                         # 5.1: a fixed distance threshold
+    "slope_baseline": 0.0,                          # 5.2.2: slopes to the next point
+    "search": "nested", "max_beam_gap": 100_000,    # 5.2.3: nested m/k loops, no cut
+    "max_wall_jump": math.inf,                      # 5.4: no test against a prediction
+}
+"""The thesis profile of method 3; ``opposite_wall`` stays "longest" (pass "most_distant"
+for the thesis's other choice)."""
+
+
+class WallDistanceLocalizer(ProfiledLocalizer):
     """Thesis section 5: the pose from the distances to axis-aligned walls; see the module
-    docstring for the steps and the assumptions."""
+    docstring for the steps and the assumptions. ``profile="thesis"`` gives
+    `THESIS_WALL_DISTANCE`."""
 
     name: ClassVar[str] = "wall_distance"
     Params: ClassVar[type] = WallDistanceParams
+    THESIS: ClassVar[dict[str, object]] = THESIS_WALL_DISTANCE
 
     def _reset(self, scan: Scan, pose: Pose2D) -> None:
         self._sensor = pose.compose(self.params.laser_mount)
+        self._covariance = np.zeros((3, 3))
         walls = self.find_walls(scan, self._sensor.theta)
         here = (self._sensor.x, self._sensor.y)
         # the map coordinate of each wall seen, with its count of inconsistent scans
@@ -216,19 +280,27 @@ class WallDistanceLocalizer(Localizer):
         psi = float(wrap_angle(heading - _HALF_PI * round(heading / _HALF_PI)))
         if abs(psi) < self.params.heading_tolerance:
             candidates = self._parallel_walls(pts, psi)
+        elif self.params.search == "nested":
+            candidates = self._nested_walls(pts, psi)
         else:
             candidates = self._generated_walls(pts, beams, psi)
         walls = {}
+        tolerance = self.params.search_step[1]
         for category, groups in candidates.items():
             # the longest (5.2.2.x.1); a wall's points are in beam order, so its first and
             # last points are its ends
             groups = [g for g in groups if len(g) >= self.params.min_wall_points]
+            lengths = [float(np.hypot(*(g[-1] - g[0]))) for g in groups]
+            groups = [g for g, n in zip(groups, lengths, strict=True)
+                      if n >= self.params.min_wall_length]
             if not groups:
                 continue
-            lengths = [float(np.hypot(*(g[-1] - g[0]))) for g in groups]
-            best = int(np.argmax(lengths))
-            if lengths[best] >= self.params.min_wall_length:
-                walls[category] = _make_wall(category, groups[best], self.params.search_step[1])
+            if category == "opposite" and self.params.opposite_wall == "most_distant":
+                found = [_make_wall(category, g, tolerance) for g in groups]
+                walls[category] = max(found, key=lambda w: w.distance)
+            else:
+                best = int(np.argmax([float(np.hypot(*(g[-1] - g[0]))) for g in groups]))
+                walls[category] = _make_wall(category, groups[best], tolerance)
         return walls
 
     def _parallel_walls(self, pts: NDArray[np.float64], psi: float
@@ -317,6 +389,44 @@ class WallDistanceLocalizer(Localizer):
                     if len(piece) >= p.min_wall_points)
         return out
 
+    def _nested_walls(self, pts: NDArray[np.float64], psi: float
+                      ) -> dict[str, list[NDArray[np.float64]]]:
+        """5.2.3 as the thesis wrote it: nested loops over the slope, the offset and the
+        points; every line that ``min_wall_points`` points satisfy (within half the k step)
+        is a wall of its category, and the points of the longest one are kept per
+        category (all of them, for the opposite wall's "most distant" choice). The offset
+        is the line's distance from the robot along its normal rather than its y-axis
+        crossing, so the same k step holds for every slope."""
+        p: WallDistanceParams = self.params
+        angle_step, k_step = p.search_step
+        offsets = np.arange(-p.search_range, p.search_range + 0.5 * angle_step, angle_step)
+        reach = float(np.max(np.hypot(pts[:, 0], pts[:, 1])))
+        n_k = int(2.0 * reach / k_step) + 2
+        x, y = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
+        out: dict[str, list[NDArray[np.float64]]] = {c: [] for c in CATEGORIES}
+        for kind, expected in (("side", -psi), ("opposite", _HALF_PI - psi)):
+            phi = expected + offsets
+            counts, extent = _nested_search(x, y, phi, -reach, k_step, n_k)
+            rho = -reach + np.arange(n_k) * k_step
+            sides = (("left", rho > 0.0), ("right", rho < 0.0)) if kind == "side" else (
+                ("opposite", rho < 0.0),)
+            for category, columns in sides:
+                ok = (counts >= p.min_wall_points) & columns[None, :]
+                ok &= extent >= p.min_wall_length
+                if not ok.any():
+                    continue
+                rows, cols = np.nonzero(ok)
+                if category == "opposite" and p.opposite_wall == "most_distant":
+                    picks = [(r, c) for r, c in zip(rows, cols, strict=True)
+                             if abs(rho[c]) >= np.abs(rho[cols]).max() - 0.5 * k_step]
+                else:
+                    picks = [np.unravel_index(int(np.argmax(np.where(ok, extent, -1.0))),
+                                              ok.shape)]
+                for r, c in picks:
+                    offset = -np.sin(phi[r]) * x + np.cos(phi[r]) * y
+                    out[category].append(pts[np.abs(offset - rho[c]) <= 0.5 * k_step])
+        return out
+
     @staticmethod
     def _refine(pts: NDArray[np.float64], beams: NDArray[np.intp], piece: NDArray[np.float64],
                 piece_beams: NDArray[np.intp], tolerance: float) -> NDArray[np.float64]:
@@ -328,41 +438,76 @@ class WallDistanceLocalizer(Localizer):
         return pts[span][np.abs(u[0] * rel[:, 1] - u[1] * rel[:, 0]) < tolerance]
 
     # -- step 5: distances and the pose -------------------------------------------------
+    def _axis_categories(self, walls: dict[str, Wall], heading: float) -> dict[int, str]:
+        """The wall category seen along each world axis from the robot: 0 +x, 1 +y, 2 -x,
+        3 -y."""
+        base = round(heading / _HALF_PI)
+        turn = {"opposite": 0, "left": 1, "right": -1}
+        return {(base + turn[c]) % 4: c for c in walls}
+
     def _axis_distances(self, walls: dict[str, Wall], heading: float) -> dict[int, float]:
         """Wall distances keyed by the world axis of the wall's direction from the robot:
         0 +x, 1 +y, 2 -x, 3 -y."""
-        base = round(heading / _HALF_PI)
-        turn = {"opposite": 0, "left": 1, "right": -1}
-        return {(base + turn[c]) % 4: w.distance for c, w in walls.items()}
+        return {k: walls[c].distance for k, c in self._axis_categories(walls, heading).items()}
+
+    def _carry(self, predicted: Pose2D, odom: Pose2D | None, reason: str,
+               **extra: object) -> Estimate:
+        self._sensor = predicted
+        return self.carry_forward(odom, reason, covariance=self._covariance, **extra)
+
+    def _measurement(self, walls: dict[str, Wall], keys: dict[int, str],
+                     measured: list[list[float]], theta: float
+                     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The measured sensor pose components (x, y, theta; nan where not measured) and
+        their variances: a wall's distance is known to ``line_sigma^2 + rms^2 / n``, the
+        heading from the side walls' directions to ``(2 line_sigma^2 + 12 rms^2 / n) /
+        L^2`` per wall (inverse-variance weighted)."""
+        sigma2 = self.params.line_sigma ** 2
+        z = np.full(3, np.nan)
+        var = np.full(3, UNSEEN_VARIANCE)
+        for axis in (0, 1):
+            if measured[axis]:
+                used = [walls[keys[k]] for k in keys if k % 2 == axis]
+                var_d = [sigma2 + w.rms ** 2 / max(w.n_points, 2) for w in used]
+                z[axis] = float(np.mean(measured[axis]))
+                var[axis] = float(np.mean(var_d)) / len(measured[axis])
+        sides = [w for c, w in walls.items() if c != "opposite"] or [walls["opposite"]]
+        info = sum(max(w.length, 1e-3) ** 2 / (2.0 * sigma2 + 12.0 * w.rms ** 2
+                                               / max(w.n_points, 2)) for w in sides)
+        z[2], var[2] = theta, 1.0 / info
+        return z, var
 
     def _update(self, scan: Scan, odom: Pose2D | None) -> Estimate:
         p: WallDistanceParams = self.params
+        odom = odom if p.use_odometry else None
         mount = p.laser_mount
         motion = sensor_motion(odom if odom is not None else Pose2D(), mount)
         predicted = self._sensor.compose(motion)
+        if odom is not None:
+            self._covariance = propagate(self._sensor, self._covariance, motion,
+                                         odometry_covariance(motion, p))
         walls = self.find_walls(scan, predicted.theta)
         features = tuple(walls.values())
-        info = {"walls": {c: w.distance for c, w in walls.items()}}
+        info: dict[str, object] = {"walls": {c: w.distance for c, w in walls.items()}}
         if not walls:
-            self._sensor = predicted
-            return self.carry_forward(odom, "no wall found", features=features, info=info)
+            return self._carry(predicted, odom, "no wall found", features=features, info=info)
         # theta from the side walls' slopes (the opposite wall without side walls)
         sides = [w for c, w in walls.items() if c != "opposite"]
         angles = [w.angle for w in sides] or [float(_wrap_half(walls["opposite"].angle - _HALF_PI))]
         if max(angles) - min(angles) > p.slope_range:
-            self._sensor = predicted
-            return self.carry_forward(
-                odom, f"side walls not parallel ({np.degrees(angles).round(1).tolist()} deg): "
-                "the walls are not aligned with the map axes", features=features, info=info)
+            return self._carry(
+                predicted, odom, f"side walls not parallel "
+                f"({np.degrees(angles).round(1).tolist()} deg): the walls are not aligned "
+                "with the map axes", features=features, info=info)
         weights = [w.n_points for w in sides] or [1]
         psi_measured = -float(np.average(angles, weights=weights))
         axis = _HALF_PI * round(predicted.theta / _HALF_PI)
         theta = axis + psi_measured
         if abs(wrap_angle(theta - predicted.theta)) > math.pi / 4:
-            self._sensor = predicted
-            return self.carry_forward(odom, "measured heading more than 45 deg from the "
-                                      "prediction", features=features, info=info)
+            return self._carry(predicted, odom, "measured heading more than 45 deg from the "
+                               "prediction", features=features, info=info)
         distances = self._axis_distances(walls, theta)
+        keys = self._axis_categories(walls, theta)
         here = [predicted.x, predicted.y]
         measured: list[list[float]] = [[], []]
         for key, d in distances.items():
@@ -378,11 +523,37 @@ class WallDistanceLocalizer(Localizer):
                 if anchor[1] < p.wall_change_scans:
                     continue  # an outlier, or a new wall: decided after wall_change_scans
             self._anchors[key] = [here[axis_index] + sign * d, 0]  # a wall seen anew
-        position = [float(np.mean(m)) if m else here[i] for i, m in enumerate(measured)]
-        sensor = Pose2D(position[0], position[1], theta)
+        keys = {k: c for k, c in keys.items()
+                if measured[k % 2] and self._anchors[k][1] == 0}
+        z, var = self._measurement(walls, keys, measured, theta)
+        info["axis_distances"] = distances
+        prior = np.array([predicted.x, predicted.y, predicted.theta])
+        rows = [i for i in range(3) if np.isfinite(z[i])]
+        if odom is not None and p.fuse:
+            h = np.eye(3)[rows]
+            innovation = z[rows] - prior[rows]
+            innovation[-1] = float(wrap_angle(innovation[-1]))
+            s_cov = h @ self._covariance @ h.T + np.diag(var[rows])
+            chi2 = float(innovation @ np.linalg.solve(s_cov, innovation))
+            info.update(chi2=chi2, dof=len(rows))
+            if chi2 > float(chdtri(len(rows), 1.0 - p.gate_probability)):
+                return self._carry(predicted, odom, f"wall distances inconsistent with "
+                                   f"odometry (chi2 {chi2:.1f} on {len(rows)} dof)",
+                                   features=features, info=info)
+            gain = self._covariance @ h.T @ np.linalg.inv(s_cov)
+            state = prior + gain @ innovation
+            cov = (np.eye(3) - gain @ h) @ self._covariance
+            self._covariance = 0.5 * (cov + cov.T)
+        else:
+            state = np.where(np.isfinite(z), z, prior)
+            cov = self._covariance.copy()
+            for i in rows:
+                cov[i, :] = cov[:, i] = 0.0
+                cov[i, i] = var[i]
+            self._covariance = cov
+        sensor = Pose2D(state[0], state[1], state[2])
         self._sensor = sensor
         robot_axes = ("x", "y") if round(theta / _HALF_PI) % 2 == 0 else ("y", "x")
         unobservable = tuple(robot_axes[i] for i in (0, 1) if not measured[i])
-        info["axis_distances"] = distances
         return Estimate(pose=sensor.compose(mount.inverse()), features=features,
-                        unobservable=unobservable, info=info)
+                        unobservable=unobservable, info=info, covariance=self._covariance)

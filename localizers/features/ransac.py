@@ -9,10 +9,11 @@
    extent of ``Pc`` along it.
 6. If the density and ``|Pc|`` reach ``min_density`` and ``min_points``, ``Pc`` leaves
    ``Pn`` and the line is a feature; otherwise step 2 repeats. As in the thesis the number
-   of tries per line is fixed (``max_tries``) rather than estimated: all of them are made
-   and, as in Fischler and Bolles's RANSAC, the passing line with the largest ``Pc`` wins
-   (the thesis does not say which passing try it keeps); when none passes the extraction
-   stops.
+   of tries per line is fixed (``max_tries``) rather than estimated. ``pick="first"`` is the
+   thesis's step 6: the first try that passes is the feature, represented by the line
+   through its two random points; ``pick="best"`` makes all the tries and keeps the passing
+   line with the largest ``Pc``, as in Fischler and Bolles's RANSAC. When no try passes the
+   extraction stops.
 7. It repeats until fewer than ``min_remaining`` points are left in ``Pn``.
 
 Every random draw comes from the caller's ``numpy.random.Generator``.
@@ -27,7 +28,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from corridor_env.config import require_positive
+from corridor_env.config import require_in, require_positive
 from localizers.features.neighbours import neighbour_counts
 from localizers.features.segment import LineSegment, fit_line, fitted_segment
 
@@ -45,7 +46,8 @@ class RansacParams:
     and its most populated stretch is the feature, so collinear walls on both sides of an
     opening are two features (inf: the thesis's single line).
     ``refit``: take ``Pc`` again as the points near its total least squares line and
-    represent it by that line, instead of by the line through the two random points."""
+    represent it by that line, instead of by the line through the two random points.
+    ``pick``: ``"first"`` passing try (the thesis) or the ``"best"`` of all tries."""
 
     threshold: float = 0.05
     min_points: int = 20
@@ -56,8 +58,10 @@ class RansacParams:
     outlier_neighbours: int = 1
     max_gap: float = 1.0
     refit: bool = True
+    pick: str = "best"
 
     def __post_init__(self) -> None:
+        require_in(self, "pick", ("first", "best"))
         require_positive(self, "threshold", "min_density", "outlier_radius")
         if not self.max_gap > 0.0:
             raise ValueError(
@@ -82,6 +86,7 @@ def _best_line(
     threshold: float,
     min_points: int,
     min_density: float,
+    first: bool,
 ) -> int:
     n = x.size
     best, best_count = -1, 0
@@ -104,6 +109,8 @@ def _best_line(
         if (count >= min_points and count / max(hi - lo, 1e-12) >= min_density
                 and count > best_count):
             best, best_count = t, count
+            if first:
+                return best
     return best
 
 
@@ -150,7 +157,8 @@ def ransac_lines(
         second = (first + rng.integers(1, n, size=params.max_tries)) % n  # a different point
         pairs = np.column_stack((first, second))
         x, y = np.ascontiguousarray(pn[:, 0]), np.ascontiguousarray(pn[:, 1])
-        t = _best_line(x, y, pairs, params.threshold, params.min_points, params.min_density)
+        t = _best_line(x, y, pairs, params.threshold, params.min_points, params.min_density,
+                       params.pick == "first")
         if t < 0:
             break
         a, b = pn[pairs[t, 0]], pn[pairs[t, 1]]

@@ -35,7 +35,9 @@ def test_known_motion_in_the_thesis_corridor(name, motion):
     # 5.5 m from the end wall, which then has the 20 points RANSAC needs (thesis 4.1)
     start = Pose2D(14.5, 0.15, 0.02)
     odom_error = Pose2D(0.02, -0.01, 0.01)  # odometry 2 cm, 1 cm and 0.6 deg off
-    est, truth = step_once(name, office_corridor(), start, motion, odom_error)
+    # far outside the fused profile's motion model (5 % of the motion): the laser estimate
+    # alone is what is checked here (fuse=False)
+    est, truth = step_once(name, office_corridor(), start, motion, odom_error, fuse=False)
     assert est.ok, est.reason
     assert est.unobservable == ()  # the end wall fixes the along-corridor motion
     assert est.pose.distance_to(truth) < 0.01
@@ -46,7 +48,8 @@ def test_known_motion_in_the_thesis_corridor(name, motion):
 def test_known_motion_at_an_l_turn(name):
     start = Pose2D(8.0, -0.2, 0.3)  # heading 17 deg off the corridor: the turned procedure
     motion = Pose2D(0.1, 0.01, 0.05)
-    est, truth = step_once(name, l_turn(), start, motion, Pose2D(0.03, 0.0, -0.01), noise=0.003)
+    est, truth = step_once(name, l_turn(), start, motion, Pose2D(0.03, 0.0, -0.01), noise=0.003,
+                           fuse=False)
     assert est.ok, est.reason
     assert est.pose.distance_to(truth) < 0.02
     assert abs(est.pose.theta - truth.theta) < 0.01

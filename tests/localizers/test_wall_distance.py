@@ -36,7 +36,7 @@ def test_walls_are_categorized_in_rep103_frames(theta):
 
 def test_after_the_l_turn_the_axes_swap():
     pose = Pose2D(12.0, 4.0, math.pi / 2 + 0.01)  # in the north branch, heading north
-    loc = localizers.make("wall_distance")
+    loc = localizers.make("wall_distance", fuse=False)  # the odometry is 30 % off
     scan = cast(l_turn(), pose)
     loc.reset(scan, pose)
     motion = Pose2D(0.1, 0.02, 0.0)

@@ -1,0 +1,183 @@
+"""Laser and odometry weighed by their uncertainties (the ``"fused"`` profile).
+
+Vectors are ``(x [m], y [m], theta [rad])``. The odometry increment's covariance comes from
+a motion model whose standard deviations grow with the motion (`odometry_covariance`): the
+error sources the thesis lists in 2.1 (encoder resolution, unequal wheel diameters, the
+wheels' contact points, slip) all act per metre travelled and per radian turned. The laser
+estimate comes with an information matrix (`line_information`), which may be singular:
+parallel walls fix neither the along-wall translation nor anything else along it. The two
+are combined in information form (`fuse`): ``I = I_odom + I_laser``,
+``x = I^-1 (I_odom x_odom + I_laser x_laser)``, so a direction the laser does not see keeps
+the odometry's value. A chi-square test of the two against each other (the minimum of the
+summed squared Mahalanobis distances, with as many degrees of freedom as the laser fixes)
+rejects a laser estimate that is inconsistent with the odometry, which is then used alone.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.special import chdtri
+
+from corridor_env.config import require_range
+from corridor_env.geometry import Pose2D, wrap_angle
+from localizers.features.segment import LineSegment
+
+__all__ = ["FusionParams", "FusionResult", "fuse", "laser_covariance", "line_information",
+           "odometry_covariance",
+           "propagate", "segment_rms", "UNSEEN_VARIANCE"]
+
+UNSEEN_VARIANCE = 1e6
+"""Variance [m^2, rad^2] given to a direction nothing has measured (no odometry, no wall)."""
+
+
+@dataclass(frozen=True)
+class FusionParams:
+    """What the thesis methods do with odometry.
+
+    ``use_odometry``: read the odometry increment at all (the thesis did not, 2.1; False
+    makes ``update(scan, odom)`` ignore ``odom``). ``fuse``: combine the laser estimate with
+    the odometry increment by their covariances (False: the laser estimate alone, the
+    odometry only where the laser fixes nothing). ``odom_noise``: the motion model's
+    standard deviations ``(m per m travelled, m per rad turned, rad per rad turned, rad per
+    m travelled)``; ``odom_floor``: ``(m, rad)`` added in quadrature (a stationary robot's
+    encoders are not exact either). The defaults are the customary 10 % of the motion, 2 cm
+    per radian and 0.02 rad (1.1 deg) per metre: a generic indoor differential drive, not a
+    fit to any log. ``line_sigma`` [m]: the systematic error of a line's position, the LMS
+    200's typical systematic range error (datasheet: +/-15 mm), which no number of points
+    averages away; it also bounds a line's direction by ``2 line_sigma / length``.
+    ``gate_probability``: the chi-square test's confidence (0.99: a consistent laser
+    estimate is rejected once in a hundred updates)."""
+
+    use_odometry: bool = True
+    fuse: bool = True
+    odom_noise: tuple[float, float, float, float] = (0.05, 0.02, 0.1, 0.05)
+    odom_floor: tuple[float, float] = (0.001, 0.001)
+    line_sigma: float = 0.005
+    gate_probability: float = 0.99
+
+    def __post_init__(self) -> None:
+        for name, size in (("odom_noise", 4), ("odom_floor", 2)):
+            value = tuple(getattr(self, name))
+            if len(value) != size or not all(isinstance(v, int | float) and math.isfinite(v)
+                                             and v >= 0 for v in value):
+                raise ValueError(f"{type(self).__name__}.{name} must be {size} numbers >= 0, "
+                                 f"got {getattr(self, name)!r}")
+            object.__setattr__(self, name, tuple(float(v) for v in value))
+        for name in ("use_odometry", "fuse"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{type(self).__name__}.{name} must be True or False, "
+                                 f"got {getattr(self, name)!r}")
+        if not self.line_sigma > 0.0 or not math.isfinite(self.line_sigma):
+            raise ValueError(f"{type(self).__name__}.line_sigma must be > 0 m, "
+                             f"got {self.line_sigma!r}")
+        require_range(self, "gate_probability", 0.5, 1.0 - 1e-12)
+
+
+@dataclass(frozen=True)
+class FusionResult:
+    """The combined increment, its covariance, the test statistic and its degrees of
+    freedom, and whether the laser passed the test (False: ``x`` is the odometry's)."""
+
+    x: NDArray[np.float64]
+    covariance: NDArray[np.float64]
+    chi2: float
+    dof: int
+    accepted: bool
+
+
+def odometry_covariance(increment: Pose2D, params: FusionParams) -> NDArray[np.float64]:
+    """The 3x3 covariance of an odometry increment by the motion model of ``params``."""
+    a_t, a_tr, a_r, a_rt = params.odom_noise
+    d, turn = math.hypot(increment.x, increment.y), abs(increment.theta)
+    var_t = (a_t * d) ** 2 + (a_tr * turn) ** 2 + params.odom_floor[0] ** 2
+    var_r = (a_r * turn) ** 2 + (a_rt * d) ** 2 + params.odom_floor[1] ** 2
+    return np.diag([var_t, var_t, var_r])
+
+
+def segment_rms(points: NDArray[np.float64], beams: NDArray[np.intp], segment: LineSegment
+                ) -> float:
+    """Root mean square distance [m] of the scan points ``segment`` represents (beams
+    ``first..last``) to its line."""
+    lo, hi = np.searchsorted(beams, segment.first), np.searchsorted(beams, segment.last, "right")
+    if hi - lo < 3:
+        return 0.0
+    d = segment.distances(points[lo:hi])
+    return float(math.sqrt(np.mean(d * d)))
+
+
+def line_information(previous: Sequence[LineSegment], current: Sequence[LineSegment],
+                     pairs: Sequence[tuple[int, int]], delta: Pose2D,
+                     rms: Sequence[tuple[float, float]], line_sigma: float
+                     ) -> NDArray[np.float64]:
+    """The information matrix of the motion ``delta`` (current sensor pose in the previous
+    frame) that matched lines give: per pair, the position of the current segment's middle
+    along the previous line's normal (``J = [n_x, n_y, n . dR/dtheta m]``, variance
+    ``line_sigma^2`` plus each fit's ``rms^2 / n_points``) and the change of direction
+    (``J = [0, 0, 1]``, variance ``4 line_sigma^2 / L^2`` plus ``12 rms^2 / (n L^2)`` per
+    segment, ``L`` the shorter length). ``rms``: the fit residuals [m] of each pair's
+    (previous, current) segment."""
+    info = np.zeros((3, 3))
+    c, s = math.cos(delta.theta), math.sin(delta.theta)
+    for (i, j), (rms_a, rms_b) in zip(pairs, rms, strict=True):
+        a, b = previous[i], current[j]
+        u = np.array([a.x1 - a.x0, a.y1 - a.y0]) / max(a.length, 1e-9)
+        normal = np.array([-u[1], u[0]])
+        mx, my = 0.5 * (b.x0 + b.x1), 0.5 * (b.y0 + b.y1)
+        lever = np.array([-s * mx - c * my, c * mx - s * my])
+        na, nb = max(a.n_points, 2), max(b.n_points, 2)
+        var_offset = line_sigma ** 2 + rms_a ** 2 / na + rms_b ** 2 / nb
+        j_offset = np.array([normal[0], normal[1], float(normal @ lever)])
+        info += np.outer(j_offset, j_offset) / var_offset
+        length = max(min(a.length, b.length), 1e-3)
+        var_angle = (4.0 * line_sigma ** 2 + 12.0 * (rms_a ** 2 / na + rms_b ** 2 / nb)) / length ** 2
+        info[2, 2] += 1.0 / var_angle
+    return info
+
+
+def _threshold(dof: int, probability: float) -> float:
+    return float(chdtri(dof, 1.0 - probability))
+
+
+def fuse(x_odom: NDArray[np.float64], cov_odom: NDArray[np.float64], x_laser: NDArray[np.float64],
+         info_laser: NDArray[np.float64], probability: float) -> FusionResult:
+    """Combine the odometry increment (covariance ``cov_odom``) with the laser's (information
+    ``info_laser``, possibly singular) in information form; chi-square test at
+    ``probability`` (see the module docstring)."""
+    info_odom = np.linalg.inv(cov_odom)
+    info = info_odom + info_laser
+    cov = np.linalg.inv(info)
+    diff = np.asarray(x_laser, dtype=np.float64) - x_odom
+    diff[2] = float(wrap_angle(diff[2]))
+    x = x_odom + cov @ (info_laser @ diff)
+    r_odom, r_laser = x - x_odom, x - (x_odom + diff)
+    chi2 = float(r_odom @ info_odom @ r_odom + r_laser @ info_laser @ r_laser)
+    eig = np.linalg.eigvalsh(info_laser)
+    dof = int(np.sum(eig > 1e-9 * max(float(eig.max()), 1e-300)))
+    if dof == 0 or chi2 > _threshold(dof, probability):
+        return FusionResult(np.asarray(x_odom, dtype=np.float64), cov_odom, chi2, dof, False)
+    x[2] = float(wrap_angle(x[2]))
+    return FusionResult(x, cov, chi2, dof, True)
+
+
+def laser_covariance(info_laser: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The covariance of a laser-only increment: the inverse of its information, with
+    ``UNSEEN_VARIANCE`` in the directions it does not fix."""
+    return np.linalg.inv(info_laser + np.eye(3) / UNSEEN_VARIANCE)
+
+
+def propagate(pose: Pose2D, cov: NDArray[np.float64], delta: Pose2D,
+              delta_cov: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The covariance of ``pose.compose(delta)`` (first order) from the pose's and the
+    increment's covariances, assumed independent."""
+    c, s = math.cos(pose.theta), math.sin(pose.theta)
+    jx = np.array([[1.0, 0.0, -s * delta.x - c * delta.y],
+                   [0.0, 1.0, c * delta.x - s * delta.y],
+                   [0.0, 0.0, 1.0]])
+    ju = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    out = jx @ cov @ jx.T + ju @ delta_cov @ ju.T
+    return 0.5 * (out + out.T)
