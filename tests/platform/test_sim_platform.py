@@ -20,12 +20,16 @@ FIELDS = ("time", "true_pose", "estimate", "odometry", "localizer_ok", "ranges",
 # drove a Platform (commit 4164939), taken with `_digest` below. Floats are rounded to
 # 1e-6 so that a last-bit difference of a vector math routine on another CPU cannot flip
 # a digest; on the recording machine the exact float64 bytes matched as well.
+# split_merge runs with fuse=False: the recording predates the fused profile's odometry
+# fusion (issue 9), and fuse=False is the earlier estimator.
+LASER_FIRST = dict(localizer_params={"fuse": False})
 RECORDED = [
-    (dict(**SHORT, localizer="split_merge", planner="potential_field", seed=3, max_steps=60),
+    (dict(**SHORT, localizer="split_merge", planner="potential_field", seed=3, max_steps=60,
+          **LASER_FIRST),
      "500e100449a52fd6cb8a1cce4eff89284c1b0e001a7a710e452e51a3af1cc641"),
     (dict(scenario="l_turn", localizer="odometry", planner="wavefront", seed=1, max_steps=120),
      "a69f4db6afdc7b2d2f205ce3382ea996f29dbf9957b4f855b91b8a9be4d70837"),
-    (dict(**SHORT, localizer="split_merge", planner="potential_field", seed=3),
+    (dict(**SHORT, localizer="split_merge", planner="potential_field", seed=3, **LASER_FIRST),
      "5ee82e019130a79234332dbf9b859b3b45a1a3d09089c9f23eb1ca4da952cbca"),
     (dict(scenario="u_trap", localizer="ground_truth", planner="wavefront", seed=0, max_steps=150),
      "1138ac1c35a085d0680e876fa21a6efeaa5133df50d26bcb66e5f4abfe13ffd9"),
