@@ -6,9 +6,10 @@ them (from the odometry stored in each laser message) and its estimates are chai
 a pose at every scan. The table gives the translational [m] and rotational [deg] relation
 errors over all relations and over those at most 10 s apart (local accuracy, free of the
 drift that long loop-closing relations measure), beside raw odometry and the paper's rows.
-A SLAM-type localizer that refines its past (``refined_trajectory()``, e.g. ``icp_graph``)
-is scored on its final trajectory, as the paper scores SLAM output; its online estimates'
-score is shown beside it ("online").
+A SLAM-type localizer (one that declares ``revises_past``, e.g. ``icp_graph``) is scored
+on its final trajectory (``refined_trajectory()``), as the paper scores SLAM output; its
+online estimates' score is shown beside it ("online"), with the count of loop closures it
+accepted.
 
 Data: ``--dataset NAME`` (default ``intel``) takes a registered Freiburg SLAM-benchmark
 log and its relations (``intel``, ``aces``, ``fr079``, ``mit-csail``, ``mit-killian``; see
@@ -29,7 +30,7 @@ import argparse
 import ast
 import math
 import time
-from dataclasses import fields, is_dataclass
+from dataclasses import asdict, fields, is_dataclass
 from pathlib import Path
 from typing import Any
 
@@ -137,6 +138,7 @@ def replay_task(config: dict[str, Any], root: str) -> dict[str, Any]:
     odom = log.laser.odom_pose
     start = time.perf_counter()
     refined = None
+    loops: list[dict[str, Any]] = []
     if config["localizer"] == "raw odometry":
         poses, ok, elapsed = odom, np.ones(len(log.laser) - 1, dtype=bool), np.zeros(0)
     else:
@@ -146,8 +148,10 @@ def replay_task(config: dict[str, Any], root: str) -> dict[str, Any]:
             kind = localizers.registry.get(name).Params
             if is_dataclass(kind) and "laser_mount" in {f.name for f in fields(kind)}:
                 params.setdefault("laser_mount", mount)  # the loop's one mount convention
-            poses, ok, elapsed, refined = replay_localizer(localizers.make(name, **params),
-                                                           log.laser, odom, mount)
+            localizer = localizers.make(name, **params)
+            poses, ok, elapsed, refined = replay_localizer(localizer, log.laser, odom, mount)
+            if localizer.revises_past:
+                loops = [asdict(c) for c in localizer.loop_closures()]
         except Exception as exc:  # reported in the table, not fatal to it (its record stays:
             # delete <out>/records/<key>.json to retry after a fix)
             return {"error": f"{type(exc).__name__}: {exc}", "scans": len(log.laser),
@@ -165,6 +169,7 @@ def replay_task(config: dict[str, Any], root: str) -> dict[str, Any]:
         "score": score.as_dict(),
         "refined": refined is not None,
         "online_score": online.as_dict(),
+        "loop_closures": loops,
         "scans": len(log.laser),
         "relations": len(relations),
         "ok_false_share": float(1.0 - ok.mean()) if ok.size else 0.0,
@@ -214,6 +219,7 @@ def _row(label: str, record: dict[str, Any]) -> dict[str, Any]:
         "short": _fmt_pm(s["trans_m_short"]["mean"], s["trans_m_short"]["std"], 100.0, 2),
         "rot_short": _fmt_pm(s["rot_deg_short"]["mean"], s["rot_deg_short"]["std"], digits=2),
         "ok_false": f"{100.0 * r['ok_false_share']:.1f}%",
+        "loops": str(len(r.get("loop_closures", []))) if r["refined"] else None,
         "median_ms": None if median is None else f"{median * 1e3:.3f}",
         "p99_ms": None if p99 is None else f"{p99 * 1e3:.2f}",
     }
@@ -228,6 +234,7 @@ COLUMNS = (
     Column(f"trans <={SHORT_GAP_S:.0f}s [cm]", "short"),
     Column(f"rot <={SHORT_GAP_S:.0f}s [deg]", "rot_short"),
     Column("ok=False", "ok_false"),
+    Column("loops", "loops"),
     Column("update med [ms]", "median_ms"),
     Column("p99 [ms]", "p99_ms"),
 )
@@ -239,6 +246,7 @@ def _summary(record: dict[str, Any]) -> dict[str, Any]:
         return {"key": record["key"], "error": r["error"]}
     return {"key": record["key"], **r["score"], "refined": r["refined"],
             "online": r["online_score"], "ok_false_share": r["ok_false_share"],
+            "loop_closures": len(r.get("loop_closures", [])),
             "timing": record.get("timing")}
 
 

@@ -10,7 +10,11 @@ implement `_reset` and `_update`; this base class owns the contract around them:
 * `_update` returns an `Estimate` for an uninformative scan with ``ok=False`` and a
   reason instead of raising; `carry_forward` gives the pose moved by the odometry
   increment for that case;
-* the wall time of each update is measured here and stored in `Estimate.elapsed_s`.
+* the wall time of each update is measured here and stored in `Estimate.elapsed_s`;
+* a SLAM method that revises its past sets ``revises_past = True`` and provides
+  ``refined_trajectory()`` (its best poses (N, 3) of the reset scan and every update so
+  far, which is what it is scored on) and ``loop_closures()`` (the `LoopClosure` tuple
+  of the loops it accepted).
 """
 
 from __future__ import annotations
@@ -26,7 +30,7 @@ from numpy.typing import NDArray
 from corridor_env.config import build
 from corridor_env.geometry import Pose2D, Scan
 
-__all__ = ["Estimate", "Localizer"]
+__all__ = ["Estimate", "Localizer", "LoopClosure"]
 
 
 @dataclass(frozen=True)
@@ -54,6 +58,19 @@ class Estimate:
     covariance: NDArray[np.float64] | None = None
 
 
+@dataclass(frozen=True)
+class LoopClosure:
+    """An accepted loop closure: the older node ``a`` and the newer node ``b`` of the
+    method's graph (at the scans ``scan_a``, ``scan_b`` of the run, 0 = the reset scan)
+    and the match ``score`` in [0, 1]."""
+
+    a: int
+    b: int
+    scan_a: int
+    scan_b: int
+    score: float
+
+
 class Localizer(ABC):
     """Base class of every localizer; see the module docstring for the contract.
 
@@ -63,6 +80,7 @@ class Localizer(ABC):
 
     name: ClassVar[str] = ""
     Params: ClassVar[type] = type(None)
+    revises_past: ClassVar[bool] = False
 
     def __init__(self, **params: Any) -> None:
         self.params = build(self.Params, params) if self.Params is not type(None) else None

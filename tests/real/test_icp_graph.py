@@ -46,12 +46,12 @@ def test_pose_graph_robust_loop_edge_is_down_weighted():
     z[-1] += [2.0, -1.0, 0.5]  # a wrong loop closure
     w = np.tile([1e4, 1e4, 1e5], (a.size, 1))
     robust = np.r_[np.zeros(n - 1), 1.0]
-    x = optimize(truth.copy(), a, b, z, w, robust_scale=robust, iterations=20)
+    x = optimize(truth.copy(), a, b, z, w, dcs_phi=robust, iterations=20)
     assert np.abs(x - truth).max() < 0.05
 
 
 def test_icp_graph_closes_loops_in_a_room(ray_cast, room):
-    loc = ICPGraphLocalizer(node_distance_m=0.3, loop_min_age_nodes=5, loop_radius_m=1.5)
+    loc = ICPGraphLocalizer(node_distance_m=0.3, loop_min_age_nodes=7)
     poses = []
     pose = Pose2D(-1.5, -1.5, 0.0)
     loc.reset(ray_cast(room, pose), pose)
@@ -63,13 +63,54 @@ def test_icp_graph_closes_loops_in_a_room(ray_cast, room):
             poses.append(pose)
             est = loc.update(ray_cast(room, pose), Pose2D(d.x * 1.03, d.y, d.theta + 0.004))
             assert est.ok, est.reason
-    assert loc.loops > 0
     refined = loc.refined_trajectory()
     truth = np.array([p.as_array() for p in poses])
     assert refined.shape == truth.shape
     assert np.abs(refined[:, :2] - truth[:, :2]).max() < 0.02
+    closures = loc.loop_closures()
+    assert loc.revises_past and len(closures) == loc.loops > 0
+    for c in closures:  # the older node lies a lap before the newer one
+        assert c.a < c.b and c.scan_a < c.scan_b and 0.5 <= c.score <= 1.0
+        assert np.hypot(*(truth[c.scan_b, :2] - truth[c.scan_a, :2])) < 1.0
     with pytest.raises(ValueError, match="loop_min_matched"):
         ICPGraphLocalizer(loop_min_matched=2.0)
+    with pytest.raises(ValueError, match="loop_min_age_nodes"):
+        ICPGraphLocalizer(loop_min_age_nodes=4, loop_window_nodes=2)
+
+
+def test_icp_graph_closes_a_loop_after_metres_of_drift(ray_cast):
+    """Two laps of a ring corridor seen with a 6 m range, odometry 5 % long: plain ICP is
+    metres off when it returns, far beyond a fixed search radius, yet the loop closes at
+    the first return and the final trajectory is right where the laps meet."""
+    outer = [(-2, -2), (22, -2), (22, 14), (-2, 14)]
+    inner = [(0, 0), (20, 0), (20, 12), (0, 12)]
+    segs = [(*outer[i], *outer[(i + 1) % 4]) for i in range(4)]
+    segs += [(*inner[i], *inner[(i + 1) % 4]) for i in range(4)]
+    for cx, cy in ((6, -1.6), (14, 13.6), (21.6, 5), (-1.6, 8), (10, -1.6)):  # pillars
+        segs += [(cx - .2, cy - .2, cx + .2, cy - .2), (cx + .2, cy - .2, cx + .2, cy + .2),
+                 (cx + .2, cy + .2, cx - .2, cy + .2), (cx - .2, cy + .2, cx - .2, cy - .2)]
+    world = np.array(segs, dtype=float)
+    graph, icp = ICPGraphLocalizer(), localizers.make("icp")
+    pose = Pose2D(-1.0, -1.0, 0.0)
+    for loc in (graph, icp):
+        loc.reset(ray_cast(world, pose, max_range=6.0), pose)
+    truth = [pose.as_array()]
+    straight, turn = Pose2D(0.2, 0.0, 0.0), Pose2D(0.1, 0.0, np.pi / 20)
+    lap = [straight] * 110 + [turn] * 10 + [straight] * 70 + [turn] * 10
+    lap = lap * 2
+    for d in lap * 2:
+        pose = pose.compose(d)
+        truth.append(pose.as_array())
+        scan = ray_cast(world, pose, max_range=6.0)
+        for loc in (graph, icp):
+            loc.update(scan, Pose2D(d.x * 1.05, 0.0, d.theta))
+    truth = np.array(truth)
+    assert icp.pose.distance_to(Pose2D.from_array(truth[-1])) > 2.0
+    refined = graph.refined_trajectory()
+    error = np.hypot(*(refined[:, :2] - truth[:, :2]).T)
+    laps = [c for c in graph.loop_closures() if c.scan_a < 20 and c.scan_b >= len(lap) - 5]
+    assert laps and all(error[c.scan_b] < 0.05 for c in laps)
+    assert error[-1] < 0.05 and error.mean() < 0.3
 
 
 def test_icp_graph_on_intel_excerpt(excerpt_log, excerpt_relations):
