@@ -9,7 +9,9 @@ drift that long loop-closing relations measure), beside raw odometry and the pap
 A SLAM-type localizer (one that declares ``revises_past``, e.g. ``icp_graph``) is scored
 on its final trajectory (``refined_trajectory()``), as the paper scores SLAM output; its
 online estimates' score is shown beside it ("online"), with the count of loop closures it
-accepted.
+accepted, and the map its final trajectory makes (log-odds occupancy grid, 5 cm) is written
+as ``OUT/maps/<log>_<localizer>/map.yaml`` + ``map.pgm`` (ROS map_server) with a picture
+``map_picture.png``.
 
 Data: ``--dataset NAME`` (default ``intel``) takes a registered Freiburg SLAM-benchmark
 log and its relations (``intel``, ``aces``, ``fr079``, ``mit-csail``, ``mit-killian``; see
@@ -29,6 +31,7 @@ from __future__ import annotations
 import argparse
 import ast
 import math
+import re
 import time
 from dataclasses import asdict, fields, is_dataclass
 from pathlib import Path
@@ -44,9 +47,12 @@ from benchmarks.relations import SHORT_GAP_S, score_relations
 from benchmarks.report import Column, format_table
 from benchmarks.sweep import run_check, run_sweep
 from corridor_env.geometry import Pose2D
+from corridor_env.mapfile import write_map
 from corridor_env.platform import ReplayPlatform
 from hardware.logs import CarmenLog, LaserMessages, Relations, read_carmen, read_relations, scan_of
 from hardware.platforms import log_mount
+from localizers.map import save_map_picture
+from localizers.mapping import build_map
 
 __all__ = ["add_arguments", "run", "replay_task", "replay_localizer", "parse_spec",
            "PAPER_ROWS", "PAPER_ROWS_BY_DATASET", "ICP_VARIANTS", "data_paths"]
@@ -160,6 +166,11 @@ def replay_task(config: dict[str, Any], root: str) -> dict[str, Any]:
     online = score_relations(log.laser.stamp, poses, relations)
     score = online if refined is None else score_relations(log.laser.stamp, refined, relations)
     poses = poses if refined is None else refined
+    map_files = None
+    if refined is not None:
+        map_files = _write_map(Path(root) / "maps" / _slug(Path(config["log"]).stem,
+                                                           config["localizer"]),
+                               log, refined, log_mount(log))
     step = max(1, len(poses) // 2000)
     timing = {"total_s": total}
     if elapsed.size:
@@ -170,12 +181,33 @@ def replay_task(config: dict[str, Any], root: str) -> dict[str, Any]:
         "refined": refined is not None,
         "online_score": online.as_dict(),
         "loop_closures": loops,
+        "map": map_files,
         "scans": len(log.laser),
         "relations": len(relations),
         "ok_false_share": float(1.0 - ok.mean()) if ok.size else 0.0,
         "trajectory": poses[::step].tolist(),
         "timing": timing,
     }
+
+
+def _slug(*parts: str) -> str:
+    """A file name from ``parts`` (letters, digits, ``.``, ``-``, ``_`` kept)."""
+    return "_".join(re.sub(r"[^A-Za-z0-9.\-]+", "_", p).strip("_") for p in parts)
+
+
+def _write_map(folder: Path, log: CarmenLog, poses: np.ndarray, mount: Pose2D,
+               ) -> dict[str, str]:
+    """The occupancy grid of ``log``'s scans at ``poses`` (a SLAM method's final
+    trajectory) as a map_server map and a picture in ``folder``; their paths."""
+    laser = log.laser
+    grid = build_map(poses, [scan_of(laser, i) for i in range(len(laser))], mount)
+    files = {"yaml": str(write_map(grid, folder / "map.yaml", overwrite=True))}
+    try:
+        files["picture"] = str(save_map_picture(grid, folder / "map_picture.png", poses,
+                                                f"{Path(log.source).name}: {folder.name}"))
+    except ImportError:  # matplotlib is an extra: the map itself is written without it
+        pass
+    return files
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

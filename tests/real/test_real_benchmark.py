@@ -10,6 +10,7 @@ import pytest
 
 from benchmarks import real_data
 from benchmarks.relations import score_relations
+from corridor_env.mapfile import read_map
 from hardware.logs import read_carmen, read_relations
 
 
@@ -69,3 +70,20 @@ def test_parse_spec():
     with pytest.raises(ValueError, match="no name"):
         real_data.parse_spec(":a=1")
     assert np.isfinite(real_data.PAPER_ROWS[0][1])
+
+
+def test_a_slam_localizer_is_scored_on_its_final_trajectory_and_maps(
+        tmp_path, excerpt_log, excerpt_relations, capsys):
+    args = _args(tmp_path, excerpt_log, excerpt_relations, "--localizers", "icp_graph", "icp")
+    assert real_data.run(args) == 0
+    table = capsys.readouterr().out
+    assert "icp_graph (refined)" in table and "loops" in table
+    summary = json.loads((tmp_path / "out" / "real_summary.json").read_text())
+    graph, icp = summary["localizers"]["icp_graph"], summary["localizers"]["icp"]
+    assert graph["refined"] and not icp["refined"]
+    assert "online" in graph and graph["loop_closures"] >= 0
+    folder = tmp_path / "out" / "maps" / "intel_excerpt_icp_graph"
+    grid = read_map(folder / "map.yaml")
+    assert grid.resolution == 0.05 and grid.occupied().sum() > 100
+    assert (folder / "map_picture.png").stat().st_size > 0
+    assert not (tmp_path / "out" / "maps" / "intel_excerpt_icp").exists()  # SLAM only

@@ -1,0 +1,117 @@
+"""Build a ROS ``map_server`` map from a recorded log: ``python -m localizers.map``.
+
+    python -m localizers.map --log intel.clf --out maps/intel [--localizer icp_graph]
+        [--resolution 0.05] [--format pgm|png] [--overwrite]
+
+The log is replayed through the localizer (open loop, as `benchmarks real` does); a SLAM
+method's final trajectory (``revises_past``), else its online estimates, places the scans
+into a log-odds occupancy grid (`localizers.mapping`), written as ``DIR/map.yaml`` +
+``DIR/map.pgm`` (`corridor_env.mapfile.write_map`) with a picture of the map and the
+trajectory, ``DIR/map_picture.png`` (when matplotlib is installed).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+import localizers
+from corridor_env.cli import ArgumentParser, add_version, existing_file, localizer_name, run_cli
+from corridor_env.mapfile import OccupancyGrid, write_map
+from localizers.mapping import MappingParams, build_map
+
+__all__ = ["main", "map_from_log", "save_map_picture"]
+
+
+def map_from_log(log_path: Path, localizer: str = "icp_graph",
+                 params: MappingParams | None = None) -> tuple[OccupancyGrid, np.ndarray]:
+    """The occupancy grid of a CARMEN log and the trajectory (N, 3) that built it
+    (``params``: the defaults of `MappingParams` when None)."""
+    from corridor_env.loop import run_on  # lazy: the loop imports the planners
+    from corridor_env.platform import ReplayPlatform
+    from hardware.logs import read_carmen, scan_of
+    from hardware.platforms import log_mount
+
+    log = read_carmen(log_path)
+    laser = log.laser
+    mount = log_mount(log)
+    scans = [scan_of(laser, i) for i in range(len(laser))]
+    loc = localizers.make(localizer, laser_mount=mount)
+    platform = ReplayPlatform(scans, laser.odom_pose, laser.stamp, mount=mount)
+    result = run_on(platform, localizer_object=loc, planner=None)
+    poses = result.refined if result.refined is not None else result.trace.estimate
+    return build_map(poses, scans, mount, params), np.asarray(poses)
+
+
+def save_map_picture(grid: OccupancyGrid, path: Path, trajectory: np.ndarray | None = None,
+                     title: str = "") -> Path:
+    """A PNG of ``grid`` (occupied black, free white, unknown grey) in world metres, with
+    ``trajectory`` (N, >= 2) drawn over it."""
+    from matplotlib.figure import Figure
+
+    shade = np.full(grid.data.shape, 0.8)
+    shade[grid.free()] = 1.0
+    shade[grid.occupied()] = 0.0
+    o, res = grid.origin, grid.resolution
+    extent = (o.x, o.x + grid.width * res, o.y, o.y + grid.height * res)
+    fig = Figure(figsize=(8, 8 * grid.height / max(grid.width, 1) + 0.5), layout="constrained")
+    ax = fig.add_subplot()
+    ax.imshow(shade, cmap="gray", vmin=0.0, vmax=1.0, origin="lower", extent=extent,
+              interpolation="nearest")
+    if trajectory is not None and len(trajectory):
+        ax.plot(trajectory[:, 0], trajectory[:, 1], color="tab:red", linewidth=0.5)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(title or f"occupancy grid, {res * 100:.0f} cm cells")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=150)
+    return path
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = ArgumentParser(prog="python -m localizers.map",
+                            description="Build a ROS map_server map (YAML + image) from a "
+                                        "CARMEN log replayed through a localizer.")
+    add_version(parser)
+    parser.add_argument("--log", type=existing_file, required=True, help="CARMEN log (.clf)")
+    parser.add_argument("--out", type=Path, required=True,
+                        help="output folder (map.yaml, map.pgm/png, map_picture.png)")
+    parser.add_argument("--localizer", type=localizer_name, default="icp_graph",
+                        help="localizer whose trajectory places the scans (default: "
+                             "%(default)s)")
+    parser.add_argument("--resolution", type=float, default=MappingParams().resolution_m,
+                        help="cell side [m] (default: %(default)s)")
+    parser.add_argument("--format", choices=("pgm", "png"), default="pgm",
+                        help="image format (default: %(default)s)")
+    parser.add_argument("--overwrite", action="store_true", help="replace existing files")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The command line; see the module docstring."""
+    args = _parser().parse_args(argv)
+
+    def work() -> int:
+        params = MappingParams(resolution_m=args.resolution)
+        yaml_path = args.out / "map.yaml"
+        picture = args.out / "map_picture.png"
+        if not args.overwrite:
+            for p in (yaml_path, yaml_path.with_suffix("." + args.format), picture):
+                if p.exists():
+                    raise FileExistsError(f"{p} exists (pass --overwrite to replace it)")
+        grid, poses = map_from_log(args.log, args.localizer, params)
+        written = write_map(grid, yaml_path, image_format=args.format, overwrite=args.overwrite)
+        print(f"map {grid.width} x {grid.height} cells of {grid.resolution} m: {written}")
+        try:
+            print(f"picture: {save_map_picture(grid, picture, poses, args.log.name)}")
+        except ImportError:
+            print("matplotlib not installed: no map picture")
+        return 0
+
+    return run_cli("python -m localizers.map", work)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
