@@ -1,12 +1,14 @@
 """Speed: ray cast, env.step, vector env and per-method timings, beside a numpy ray cast.
 
-Every figure is a median of wall-clock timings taken in this run, printed next to a
-plain numpy all-pairs ray cast of the same 181-beam scan timed in the same run (the
-"ratio" column: numpy time / our time, so > 1 is faster than numpy). Design section 8
-targets: scan <= 20 us and at most 2x slower at 500 segments than at 20; env.step
-<= 40 us; vector env >= 200k robot-steps/s for 64 robots; split & merge, wall distance
-<= 0.5 ms, RANSAC + GA <= 2 ms, ICP <= 0.3 ms per update; potential field step <= 20 us.
-Figures on a shared or busy machine are noisy: the load average is printed with them.
+Every figure is a median of wall-clock timings taken in this run, next to a plain numpy
+all-pairs ray cast of the same 181-beam scan timed in the same run, and the targets of
+design section 8 are ratios to it, so that they hold on a quiet and on a busy machine
+alike: env.step on straight <= 0.35x the numpy scan; on university, people included,
+<= 2x straight; the vector env >= 20 robot-steps in the time of one numpy scan at 64
+robots, and no lower rate at 256 and 1024 (within 10 %, the noise of a shared machine);
+one scan <= 20 us and at most 2x slower at 500 segments than at 20; split & merge, wall
+distance <= 0.5 ms, RANSAC + GA <= 2 ms, ICP <= 0.3 ms per update, potential field step
+<= 20 us. The "meets" column says yes or no for each target; the load average is printed.
 """
 
 from __future__ import annotations
@@ -32,9 +34,13 @@ from corridor_env.lms200_model import LMS200Config, SimulatedLMS200
 from corridor_env.vector_env import CorridorVectorEnv
 from corridor_env.world import World
 
-__all__ = ["add_arguments", "run", "numpy_all_pairs", "box_corridor"]
+__all__ = ["add_arguments", "run", "numpy_all_pairs", "box_corridor", "median_us"]
 
-N_VECTOR = 64
+VECTOR_SIZES = (64, 256, 1024)
+ENV_STEP_GOAL = 0.35  # env.step on straight / the numpy scan
+UNIVERSITY_GOAL = 2.0  # env.step on university / on straight
+VECTOR_GOAL = 20.0  # robot-steps per numpy scan time, 64 robots
+RATE_TOLERANCE = 0.9  # 256 and 1024 robots: at least this share of the 64-robot rate
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -86,9 +92,12 @@ def median_us(fn: Callable[[], Any], repeats: int, inner: int = 1) -> tuple[floa
 
 
 def _row(name: str, median: float, p99: float, numpy_us: float, target: str,
-         unit: str = "us") -> dict[str, Any]:
+         unit: str = "us", meets: bool | None = None) -> dict[str, Any]:
     return {"what": name, "median": median, "p99": p99, "unit": unit,
-            "ratio_vs_numpy": numpy_us / median if median > 0 else math.nan, "target": target}
+            "vs_numpy": (f"{median / numpy_us:.2f}x" if unit == "us"
+                         else f"{median * numpy_us * 1e-6:.1f} per scan"),
+            "target": target, "meets": None if meets is None else ("yes" if meets else "no"),
+            "numpy_us": numpy_us}
 
 
 def _pymunk_scan_us(world: World, sensor: Pose2D, angles: np.ndarray,
@@ -125,59 +134,85 @@ def _scan_rows(reps: int) -> tuple[list[dict[str, Any]], float]:
             raise RuntimeError("fast ray cast disagrees with the numpy all-pairs reference")
         np_med, _ = median_us(lambda w=world, s=sensor: numpy_all_pairs(
             w.segments, s.x, s.y, angles + s.theta, 82.82), max(reps // 10, 20))
-        med, p99 = median_us(lambda w=world: laser.true_ranges(w, pose), reps, 10)
-        scan_us[m] = med
-        rows.append({**_row(f"ray cast 181 beams, {m} segments", med, p99, np_med,
-                            "<= 20 us" if m == 20 else "<= 2x the 20-segment scan"),
-                     "numpy_us": np_med})
         if m == 20:
             numpy20 = np_med
+        med, p99 = median_us(lambda w=world: laser.true_ranges(w, pose), reps, 10)
+        scan_us[m] = med
+        if m == 20:
+            rows.append(_row(f"ray cast 181 beams, {m} segments", med, p99, numpy20, "<= 20 us",
+                             meets=med <= 20.0))
             full, full99 = median_us(lambda w=world: laser.measure(w, pose, 0.0, generator),
-                                    reps, 10)
-            rows.append({**_row("LMS 200 scan incl. sensor model, 20 segments", full, full99,
-                                np_med, "-"), "numpy_us": np_med})
+                                     reps, 10)
+            rows.append(_row("LMS 200 scan incl. sensor model, 20 segments", full, full99,
+                             numpy20, "-"))
             pm, pm99 = _pymunk_scan_us(world, sensor, angles, max(reps // 20, 10))
-            rows.append({**_row("pymunk segment_query_first x 181 (reference)", pm, pm99,
-                                np_med, "-"), "numpy_us": np_med})
-    rows[-1]["note"] = f"scan at 500 / at 20 segments: {scan_us[500] / scan_us[20]:.2f}x (target <= 2x)"
+            rows.append(_row("pymunk segment_query_first x 181 (reference)", pm, pm99, numpy20,
+                             "-"))
+        else:
+            ratio = scan_us[500] / scan_us[20]
+            rows.append({**_row(f"ray cast 181 beams, {m} segments", med, p99, numpy20,
+                                "<= 2x the 20-segment scan", meets=ratio <= 2.0),
+                         "note": f"scan at 500 / at 20 segments: {ratio:.2f}x (target <= 2x)"})
     return rows, numpy20
 
 
-def _env_row(reps: int, numpy20: float) -> dict[str, Any]:
-    env = CorridorEnv(scenario="straight")
-    env.reset(seed=0, options={"start": (2.0, 0.0, 0.0), "goal": (28.0, 0.0)})
+def _env_step_us(scenario: str, reps: int, options: dict[str, Any] | None) -> tuple[float, float]:
+    """Median and p99 [us] of CorridorEnv.step driving ahead (resets not timed)."""
+    env = CorridorEnv(scenario=scenario)
+    env.reset(seed=0, options=options)
     drive = np.array([0.5, 0.5], dtype=np.float32)
     times = []
-    steps = 0
-    while steps < reps:
+    while len(times) < reps:
         t0 = time.perf_counter()
         _, _, terminated, truncated, _ = env.step(drive)
         times.append(time.perf_counter() - t0)
-        steps += 1
         if terminated or truncated:
-            env.reset(options={"start": (2.0, 0.0, 0.0), "goal": (28.0, 0.0)})
+            env.reset(options=options)
     t = np.array(times[5:]) * 1e6
-    return {**_row("env.step (physics + scan + odometry), straight", float(np.median(t)),
-                   float(np.percentile(t, 99)), numpy20, "<= 40 us"), "numpy_us": numpy20}
+    return float(np.median(t)), float(np.percentile(t, 99))
 
 
-def _vector_row(steps: int, numpy20: float) -> dict[str, Any]:
-    venv = CorridorVectorEnv(N_VECTOR, scenario="straight")
-    venv.reset(seed=0)
-    actions = np.random.default_rng(1).uniform(0.2, 1.0, (steps + 5, N_VECTOR, 2))
-    for a in actions[:5]:
-        venv.step(a)
-    per = np.empty(steps)
-    for k, a in enumerate(actions[5:]):
-        t0 = time.perf_counter()
-        venv.step(a)
-        per[k] = time.perf_counter() - t0
-    rate = N_VECTOR / float(np.median(per))
-    us = 1e6 / rate
-    return {"what": f"vector env, {N_VECTOR} robots (autoresets included)", "median": rate,
-            "p99": N_VECTOR / float(np.percentile(per, 99)), "unit": "robot-steps/s",
-            "ratio_vs_numpy": numpy20 / us, "target": ">= 200000 robot-steps/s",
-            "numpy_us": numpy20}
+def _env_rows(reps: int, numpy20: float) -> list[dict[str, Any]]:
+    straight, straight99 = _env_step_us("straight", reps,
+                                        {"start": (2.0, 0.0, 0.0), "goal": (28.0, 0.0)})
+    uni, uni99 = _env_step_us("university", reps, None)
+    return [
+        _row("env.step (physics + scan + odometry), straight", straight, straight99, numpy20,
+             f"<= {ENV_STEP_GOAL}x the numpy scan", meets=straight <= ENV_STEP_GOAL * numpy20),
+        {**_row("env.step, university, people included", uni, uni99, numpy20,
+                f"<= {UNIVERSITY_GOAL}x straight", meets=uni <= UNIVERSITY_GOAL * straight),
+         "note": f"env.step university / straight: {uni / straight:.2f}x "
+                 f"(target <= {UNIVERSITY_GOAL}x)"},
+    ]
+
+
+def _vector_rows(steps: int, numpy20: float) -> list[dict[str, Any]]:
+    rows = []
+    base = math.nan
+    for n in VECTOR_SIZES:
+        venv = CorridorVectorEnv(n, scenario="straight")
+        venv.reset(seed=0)
+        actions = np.random.default_rng(1).uniform(0.2, 1.0, (steps + 5, n, 2))
+        for a in actions[:5]:
+            venv.step(a)
+        per = np.empty(steps)
+        for k, a in enumerate(actions[5:]):
+            t0 = time.perf_counter()
+            venv.step(a)
+            per[k] = time.perf_counter() - t0
+        rate = n / float(np.median(per))
+        per_scan = rate * numpy20 * 1e-6
+        if n == VECTOR_SIZES[0]:
+            base = rate
+            target = f">= {VECTOR_GOAL:.0f} robot-steps per numpy scan"
+            meets = per_scan >= VECTOR_GOAL
+        else:
+            target = f"rate >= {RATE_TOLERANCE:.0%} of {VECTOR_SIZES[0]} robots'"
+            meets = rate >= RATE_TOLERANCE * base
+        rows.append(_row(f"vector env, {n} robots (autoresets included)", rate,
+                         n / float(np.percentile(per, 99)), numpy20, target,
+                         unit="robot-steps/s", meets=meets))
+    return rows
 
 
 def _scan_pair() -> tuple[Scan, Scan, Pose2D]:
@@ -188,6 +223,10 @@ def _scan_pair() -> tuple[Scan, Scan, Pose2D]:
     a, b = Pose2D(8.0, 0.1, 0.0), Pose2D(8.1, 0.1, 0.02)
     return (laser.measure(world, a, 0.0, generator), laser.measure(world, b, 0.1, generator),
             b.relative_to(a))
+
+
+_LOCALIZER_US = {"split_merge": 500.0, "wall_distance": 500.0, "ransac_ga": 2000.0, "icp": 300.0,
+                 "icp_graph": 2000.0}
 
 
 def _method_rows(reps: int, numpy20: float) -> tuple[list[dict[str, Any]], list[str]]:
@@ -201,8 +240,6 @@ def _method_rows(reps: int, numpy20: float) -> tuple[list[dict[str, Any]], list[
     except Exception as exc:  # noqa: BLE001 - report whatever keeps a package from loading
         names = []
         notes.append(f"localizers not timed: {type(exc).__name__}: {exc}")
-    targets = {"split_merge": "<= 500 us", "wall_distance": "<= 500 us", "ransac_ga": "<= 2000 us",
-               "icp": "<= 300 us"}
     for name in names:
         try:
             loc = localizers.make(name)
@@ -215,9 +252,10 @@ def _method_rows(reps: int, numpy20: float) -> tuple[list[dict[str, Any]], list[
                 loc.update(scan, odom=delta)
 
             med, p99 = median_us(update, max(reps // 10, 10))
-            rows.append({**_row(f"localizer {name}: update (181 beams)", med, p99, numpy20,
-                                targets.get(name, "p99 <= 13300 us")),
-                         "numpy_us": numpy20})
+            limit = _LOCALIZER_US.get(name)
+            rows.append(_row(f"localizer {name}: update (181 beams)", med, p99, numpy20,
+                             f"<= {limit:.0f} us" if limit else "p99 <= 13300 us",
+                             meets=med <= limit if limit else p99 <= 13300.0))
         except Exception as exc:  # noqa: BLE001
             notes.append(f"localizer {name} not timed: {type(exc).__name__}: {exc}")
     try:
@@ -227,8 +265,8 @@ def _method_rows(reps: int, numpy20: float) -> tuple[list[dict[str, Any]], list[
         planner.reset(goal=(28.0, 0.1))
         pose = Pose2D(8.0, 0.1, 0.0)
         med, p99 = median_us(lambda: planner.plan(pose, first), reps)
-        rows.append({**_row("planner potential_field: plan step", med, p99, numpy20, "<= 20 us"),
-                     "numpy_us": numpy20})
+        rows.append(_row("planner potential_field: plan step", med, p99, numpy20, "<= 20 us",
+                         meets=med <= 20.0))
     except Exception as exc:  # noqa: BLE001
         notes.append(f"potential_field planner not timed: {type(exc).__name__}: {exc}")
     return rows, notes
@@ -246,16 +284,17 @@ def run(args: argparse.Namespace) -> int:
     reps = 300 if args.quick else 3000
     out = Path(args.out)
     load = os.getloadavg() if hasattr(os, "getloadavg") else (math.nan,) * 3
-    print(f"speed ({'quick' if args.quick else 'full'} run); load average {load[0]:.2f} on "
-          f"{os.cpu_count()} CPUs: figures on a busy machine are noisy")
+    print(f"speed ({'quick' if args.quick else 'full'} run); load average {load[0]:.2f} "
+          f"{load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} CPUs: figures on a busy machine "
+          "are noisy, the targets are ratios to the numpy scan of this run")
     scan_rows, numpy20 = _scan_rows(reps)
-    rows = scan_rows + [_env_row(reps, numpy20),
-                        _vector_row(60 if args.quick else 300, numpy20)]
+    rows = scan_rows + _env_rows(reps, numpy20) + _vector_rows(40 if args.quick else 200, numpy20)
     method_rows, notes = _method_rows(reps, numpy20)
     rows += method_rows
     columns = [Column("what", "what"), Column("median", "median", _fmt),
                Column("p99", "p99", _fmt), Column("unit", "unit"),
-               Column("numpy scan / ours", "ratio_vs_numpy", _fmt), Column("target", "target")]
+               Column("vs numpy scan", "vs_numpy"), Column("target", "target"),
+               Column("meets", "meets")]
     print(format_table(rows, columns, title="speed (numpy all-pairs 181-beam scan, 20 "
                                              f"segments: {numpy20:.1f} us in this run)"))
     for row in rows:

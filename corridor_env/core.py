@@ -8,31 +8,32 @@ lasers (`corridor_env.lms200_model` and any other `LaserSource`), reward, termin
 the observation.
 
 Robot k draws every random number from its own generator ``rngs[k]`` in a fixed order,
-whatever N is: on reset the layout (`Scenario.sample`, retried until the robot's box fits),
-the wheel errors, each simulated laser's offsets; on each step one call of standard normals
-(two for wheel slip, then each laser's beam noise) and one of uniforms (each laser's mixed
-pixels, weak echoes, dazzle); then the other lasers' ``measure``. Every stage computes
-robot k's numbers element by element from robot k's inputs, so robot k of N is the same,
-bit for bit, as a robot alone with the same generator (tested). Worlds may share their
-static grid (same scenario, no random obstacles); people, layouts and generators are
-never shared.
+whatever N is: on reset the layout (`Scenario.sample`, redrawn until the robot's box is
+clear of the walls), the wheel errors, each simulated laser's offsets; on each step one
+call of standard normals (two for wheel slip, then each laser's beam noise) and one of
+uniforms (each laser's mixed pixels, weak echoes, dazzle); then the other lasers'
+``measure``. Every stage computes robot k's numbers element by element from robot k's
+inputs (numba kernels over the robots), so robot k of N is the same, bit for bit, as a
+robot alone with the same generator (tested). Worlds may share their static grid (same
+scenario, no random obstacles); people, layouts and generators are never shared.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from corridor_env.config import OdometryConfig, RewardConfig, RobotConfig
-from corridor_env.geometry import Pose2D, Scan, wrap_angle
+from corridor_env.geometry import Pose2D, Scan
 from corridor_env.laser_source import LaserSource
 from corridor_env.lms200_model import SimulatedLMS200
-from corridor_env.odometry import Odometry, WheelErrors, slip_factors
-from corridor_env.physics import drive
+from corridor_env.odometry import Odometry, WheelErrors, wrap
+from corridor_env.physics import box_touches, drive, wheel_speeds
 from corridor_env.raycast import SegmentGrid, cast_rays
-from corridor_env.robot import fits
 from corridor_env.scenarios import Layout, Scenario
 from corridor_env.world import World
 
@@ -41,26 +42,13 @@ __all__ = ["Core", "POSITION_BOUND", "START_TRIES"]
 POSITION_BOUND = 1000.0
 """[m] bound of the odometry and goal observations (values are clipped to it)."""
 START_TRIES = 100
-
-
-def sample_layout(scenario: Scenario, rng: np.random.Generator, robot: RobotConfig,
-                  start: Pose2D | None, goal: Any) -> Layout:
-    """Draw a layout whose start leaves the robot's box wholly in free space."""
-    for _ in range(START_TRIES):
-        layout = scenario.sample(rng, start=start, goal=goal)
-        if fits(robot, layout.free_space, layout.start):
-            return layout
-        if start is not None:
-            raise ValueError(f"reset option 'start' {start} puts the robot's box into a wall "
-                             f"in scenario {scenario.name!r}")
-    raise ValueError(f"scenario {scenario.name!r}: no start pose in {START_TRIES} draws "
-                     "leaves the robot clear of the walls; reduce the start jitter")
+_NO_BOXES = (np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0))
 
 
 class Core:
     """``n`` robots with the given lasers (one set, the same for every robot), configs and
     control step ``dt`` [s]. State arrays have one row per robot; `reset_robot` starts a
-    robot's episode, `step` moves the robots given and observes everyone."""
+    robot's episode, `draw` and `step` move robots, `observe` senses everyone."""
 
     def __init__(self, n: int, lasers: list[LaserSource], robot_config: RobotConfig,
                  odometry_config: OdometryConfig, reward_config: RewardConfig,
@@ -71,6 +59,7 @@ class Core:
         self.odometry_config = odometry_config
         self.reward_config = reward_config
         self.dt = dt
+        self.everyone = np.arange(n, dtype=np.int64)
         self.rngs: list[np.random.Generator | None] = [None] * n
         self.scenarios: list[Scenario | None] = [None] * n
         self.worlds: list[World | None] = [None] * n
@@ -83,23 +72,25 @@ class Core:
         self.x = np.zeros(n)
         self.y = np.zeros(n)
         self.angle = np.zeros(n)  # unwrapped heading [rad]
-        self.velocity = np.zeros((n, 3))  # world vx, vy [m/s], omega [rad/s]
+        self.velocity = np.zeros((n, 3))  # world vx, vy [m/s], omega [rad/s] of the last substep
         self.start = np.zeros((n, 3))
         self.goal = np.zeros((n, 2))
         self.goal_odom = np.zeros((n, 2), dtype=np.float32)
         self.distance = np.zeros(n)
         self.time = np.zeros(n)
         self.collided = np.zeros(n, dtype=bool)
+        self.certified = np.zeros(n, dtype=bool)
+        self.redraws = np.zeros(n, dtype=np.int64)
+        self._v = np.zeros(n)
+        self._w = np.zeros(n)
         self.odometry = Odometry(odometry_config, rc.wheel_radius, rc.track_width, n)
         self._sim = [(j, las) for j, las in enumerate(lasers) if isinstance(las, SimulatedLMS200)]
-        self._other = [(j, las) for j, las in enumerate(lasers)
-                       if not isinstance(las, SimulatedLMS200)]
         self.bias = {j: np.zeros((n, las.n_beams)) for j, las in self._sim}
         self._slip = 2 if odometry_config.slip > 0.0 else 0
         offset, self._normal_at = self._slip, {}
         uoffset, self._uniform_at = 0, {}
         for j, las in self._sim:
-            self._normal_at[j] = slice(offset, offset + las.n_normals)
+            self._normal_at[j] = offset
             self._uniform_at[j] = slice(uoffset, uoffset + las.n_uniforms)
             offset += las.n_normals
             uoffset += las.n_uniforms
@@ -109,24 +100,48 @@ class Core:
                                                     for las in lasers]
         self._other_scans: dict[tuple[int, int], Scan] = {}
         self._grids: dict[int, tuple[Scenario, SegmentGrid]] = {}
-        self._groups: list[tuple[SegmentGrid, NDArray[np.int64]]] = []
+        self._groups: list[tuple[SegmentGrid, NDArray[np.int64]]] | None = None
+        self._people: set[int] = set()  # robots whose world has people
 
     # -- episodes ----------------------------------------------------------------------
+    def _layout(self, k: int, scenario: Scenario, start: Pose2D | None, goal: Any
+                ) -> tuple[Layout, World]:
+        """Draw robot k's layout and build its world: redrawn until the robot's box at the
+        start is clear of every wall and obstacle."""
+        rc = self.robot_config
+        for _ in range(START_TRIES):
+            layout = scenario.sample(self.rngs[k], start=start, goal=goal)
+            shared = self._grids.get(id(scenario))
+            if layout.obstacles or shared is None or shared[0] is not scenario:
+                world = World(layout)
+                if not layout.obstacles:  # the nominal walls: this scenario's worlds share them
+                    self._grids[id(scenario)] = (scenario, world.grid)
+            else:
+                world = World(layout, grid=shared[1])
+            s = layout.start
+            if not box_touches(world.grid, s.x, s.y, s.theta, 0.5 * rc.length, 0.5 * rc.width):
+                return layout, world
+            if start is not None:
+                raise ValueError(f"reset option 'start' {start} puts the robot's box into a wall "
+                                 f"in scenario {scenario.name!r}")
+        raise ValueError(f"scenario {scenario.name!r}: no start pose in {START_TRIES} draws "
+                         "leaves the robot clear of the walls; reduce the start jitter")
+
     def reset_robot(self, k: int, scenario: Scenario, start: Pose2D | None = None,
                     goal: Any = None) -> None:
         """Begin robot ``k``'s episode in ``scenario`` (its generator ``rngs[k]`` is set):
         draw its layout (``start``/``goal`` override the drawn ones), wheel errors and laser
         offsets, and zero its wheels, clock and odometry."""
         rng = self.rngs[k]
-        layout = sample_layout(scenario, rng, self.robot_config, start, goal)
-        shared = self._grids.get(id(scenario))
-        if layout.obstacles or shared is None or shared[0] is not scenario:
-            world = World(layout)
-            if not layout.obstacles:  # the nominal walls: worlds of this scenario share them
-                self._grids[id(scenario)] = (scenario, world.grid)
-        else:
-            world = World(layout, grid=shared[1])
+        layout, world = self._layout(k, scenario, start, goal)
+        old = self.worlds[k]
+        if old is None or old.grid is not world.grid:
+            self._groups = None  # regrouped on the next step
         self.scenarios[k], self.layouts[k], self.worlds[k] = scenario, layout, world
+        if world.n_movers:
+            self._people.add(k)
+        else:
+            self._people.discard(k)
         errors = self.errors[k] = WheelErrors.draw(self.odometry_config, rng)
         self.scale[k] = (errors.left_scale, errors.right_scale)
         self.track[k] = self.robot_config.track_width * errors.track_scale
@@ -139,147 +154,154 @@ class Core:
         g = Pose2D(layout.goal[0], layout.goal[1], 0.0).relative_to(s)
         b = POSITION_BOUND
         self.goal_odom[k] = (min(max(g.x, -b), b), min(max(g.y, -b), b))
+        self.certified[k] = layout.certified
+        self.redraws[k] = layout.redraws
         self.velocity[k] = 0.0
         self.wheels[k] = 0.0
         self.time[k] = 0.0
         self.collided[k] = False
         self.odometry.reset(k)
-        self._groups = []  # regrouped on the next cast
-
-    # -- stepping ----------------------------------------------------------------------
-    def step(self, actions: NDArray[np.float64], rows: NDArray[np.int64] | slice) -> None:
-        """Move robots ``rows`` (indices or a slice of all) for one control step with wheel
-        commands ``actions`` (one row per robot moved; clipped to the motor limit, then the
-        acceleration limit), and count their odometry. Draws come first (`draw`)."""
-        c = self.robot_config
-        dv = c.max_wheel_accel * self.dt
-        now = self.wheels[rows]
-        # np.minimum/np.maximum: np.clip's own arithmetic without its Python wrapper
-        target = np.minimum(np.maximum(actions, -c.max_wheel_speed), c.max_wheel_speed)
-        wheels = np.minimum(np.maximum(target, now - dv), now + dv)
-        self.wheels[rows] = wheels
-        ground = wheels * self.scale[rows]
-        if self._slip:
-            ground = ground * slip_factors(self.odometry_config, self.normals[rows, :2])
-        v = (ground[:, 0] + ground[:, 1]) / 2.0
-        w = (ground[:, 1] - ground[:, 0]) / self.track[rows]
-        self._physics(rows, v, w)
-        self.odometry.advance(wheels, self.dt, rows)
-        self.time[rows] += self.dt
-
-    def _physics(self, rows: NDArray[np.int64] | slice, v: NDArray[np.float64],
-                 w: NDArray[np.float64]) -> None:
-        index = np.arange(self.n)[rows]
-        vv = np.zeros(self.n)
-        ww = np.zeros(self.n)
-        vv[index], ww[index] = v, w
-        before = {}
-        for k in index:
-            world = self.worlds[k]
-            if world.n_movers:
-                before[k] = world.mover_centers.copy()
-            world.advance_movers(self.dt)
-        rc = self.robot_config
-        moving = np.zeros(self.n, dtype=bool)
-        moving[index] = True
-        for grid, group in self._grid_groups():
-            mine = group[moving[group]]
-            if not mine.size:
-                continue
-            frm, to, half, lo, hi = self._mover_boxes(mine, before)
-            drive(mine, self.x, self.y, self.angle, vv, ww, self.dt, rc.substeps,
-                  0.5 * rc.length, 0.5 * rc.width, grid, frm, to, half, lo, hi,
-                  self.velocity, self.collided)
 
     def _grid_groups(self) -> list[tuple[SegmentGrid, NDArray[np.int64]]]:
         """Robots grouped by the static grid of their world (one group when they share)."""
-        if not self._groups:
+        if self._groups is None:
             groups: dict[int, tuple[SegmentGrid, list[int]]] = {}
             for k, world in enumerate(self.worlds):
                 groups.setdefault(id(world.grid), (world.grid, []))[1].append(k)
             self._groups = [(g, np.array(ks, dtype=np.int64)) for g, ks in groups.values()]
         return self._groups
 
-    def _mover_boxes(self, rows: NDArray[np.int64], before: dict[int, NDArray[np.float64]]
-                     ) -> tuple[NDArray[np.float64], ...]:
-        """People's squares of robots ``rows`` at the start and end of the step, half sides,
-        and each robot's range in them (arrays indexed by robot: lo[k], hi[k])."""
-        lo = np.zeros(self.n, dtype=np.int64)
-        hi = np.zeros(self.n, dtype=np.int64)
-        frm, to, half = [], [], []
-        at = 0
-        for k in rows:
-            world = self.worlds[k]
-            if world.n_movers:
-                frm.append(before[k])
-                to.append(world.mover_centers)
-                half.append(0.5 * world.mover_sizes)
-                lo[k], hi[k] = at, at + world.n_movers
-                at += world.n_movers
-        if not frm:
-            empty = np.zeros((0, 2))
-            return empty, empty, np.zeros(0), lo, hi
-        return np.concatenate(frm), np.concatenate(to), np.concatenate(half), lo, hi
-
-    def draw(self, stepping: NDArray[np.int64] | slice, resetting: NDArray[np.int64]) -> None:
+    # -- stepping ----------------------------------------------------------------------
+    def draw(self, stepping: NDArray[np.int64], resetting: NDArray[np.int64]) -> None:
         """Each robot's random numbers of this step from its own generator: the robots
         ``stepping`` draw wheel slip and their lasers' numbers, those just reset
         (``resetting``) only their lasers' numbers."""
         normals, uniforms, rngs = self.normals, self.uniforms, self.rngs
         slip = self._slip
         width, uwidth = normals.shape[1], uniforms.shape[1]
-        for k in np.arange(self.n)[stepping]:
+        for k in stepping.tolist():
             rng = rngs[k]
             if width:
                 rng.standard_normal(out=normals[k])
             if uwidth:
                 rng.random(out=uniforms[k])
-        for k in resetting:
+        for k in resetting.tolist():
             rng = rngs[k]
             if width > slip:
                 rng.standard_normal(out=normals[k, slip:])
             if uwidth:
                 rng.random(out=uniforms[k])
 
-    # -- sensing -----------------------------------------------------------------------
-    def pose(self) -> NDArray[np.float64]:
-        """True poses (n, 3) (x, y [m], theta [rad] wrapped to (-pi, pi])."""
-        return np.column_stack([self.x, self.y, wrap_angle(self.angle)])
+    def step(self, actions: NDArray[np.float64], rows: NDArray[np.int64]) -> None:
+        """Move robots ``rows`` for one control step with wheel commands ``actions``
+        (len(rows), 2) [m/s] (clipped to the motor limit, then the acceleration limit), and
+        count their odometry. Their draws come first (`draw`)."""
+        c = self.robot_config
+        wheel_speeds(rows, actions, self.wheels, self.scale, self.normals,
+                     self.odometry_config.slip, c.max_wheel_speed, c.max_wheel_accel * self.dt,
+                     self.track, self._v, self._w)
+        people = [k for k in rows.tolist() if k in self._people] if self._people else []
+        before = {k: self.worlds[k].mover_centers.copy() for k in people}
+        for k in people:
+            self.worlds[k].advance_movers(self.dt)
+        for grid, group in self._grid_groups():
+            mine = group if rows.size == self.n else np.intersect1d(group, rows)
+            if not mine.size:
+                continue
+            boxes, lo, hi = self._boxes(mine, before)
+            drive(mine, self.x, self.y, self.angle, self._v, self._w, self.dt, c.substeps,
+                  0.5 * c.length, 0.5 * c.width, grid, *boxes, lo, hi, self.velocity,
+                  self.collided)
+        self.odometry.advance(self.wheels, self.dt, rows)
+        self.time[rows] += self.dt
 
-    def sense(self, pose: NDArray[np.float64]) -> list[NDArray[np.float32]]:
-        """Every laser's scans of every robot at true poses ``pose`` (n, 3): the readings
-        (REP-117 ranges [m]) go to `readings`, the bounded observations are returned."""
-        out = []
+    def _boxes(self, rows: NDArray[np.int64], before: dict[int, NDArray[np.float64]]
+               ) -> tuple[tuple[NDArray[np.float64], ...], NDArray[np.int64], NDArray[np.int64]]:
+        """People's squares of robots ``rows`` at the start and the end of the step and
+        their half sides, and each robot's range in them (indexed by robot)."""
+        lo = np.zeros(self.n, dtype=np.int64)
+        hi = np.zeros(self.n, dtype=np.int64)
+        if not before:
+            return _NO_BOXES, lo, hi
+        frm, to, half = [], [], []
+        at = 0
+        for k in rows.tolist():
+            if k in before:
+                world = self.worlds[k]
+                frm.append(before[k])
+                to.append(world.mover_centers)
+                half.append(0.5 * world.mover_sizes)
+                lo[k], hi[k] = at, at + world.n_movers
+                at += world.n_movers
+        if not frm:
+            return _NO_BOXES, lo, hi
+        return (np.concatenate(frm), np.concatenate(to), np.concatenate(half)), lo, hi
+
+    # -- sensing -----------------------------------------------------------------------
+    def observe(self) -> tuple[dict[str, NDArray[Any]], dict[str, Any], NDArray[np.float64]]:
+        """Everyone's observation and info arrays after a step or reset, and the distances
+        to the goal before it (for the reward)."""
+        n = self.n
+        odo = self.odometry
+        pose = np.empty((n, 3))
+        odom_pose = np.empty((n, 3))
+        odom_obs = np.empty((n, 3), dtype=np.float32)
+        distance = np.empty(n)
+        reached = np.empty(n, dtype=bool)
+        _state(self.x, self.y, self.angle, self.goal, odo.x, odo.y, odo.theta, POSITION_BOUND,
+               self.reward_config.goal_tolerance, pose, odom_pose, odom_obs, distance, reached)
+        obs = {}
         for j, las in enumerate(self.lasers):
-            if isinstance(las, SimulatedLMS200):
-                r, obs = self._simulated(j, las, pose)
-            else:
-                r = np.empty((self.n, las.geometry.n_beams))
-                obs = np.empty((self.n, las.geometry.n_beams), dtype=np.float32)
-                for k in range(self.n):
-                    scan = las.measure(self.worlds[k], Pose2D(*pose[k]), float(self.time[k]),
-                                       self.rngs[k])
-                    self._other_scans[(j, k)] = scan
-                    r[k] = scan.ranges
-                    obs[k] = scan.to_observation()
-            self.readings[j] = r
-            out.append(obs)
-        return out
+            obs["scan" if j == 0 else f"scan_{j}"] = self._sense(j, las, pose)
+        obs["odometry"] = odom_obs
+        obs["goal"] = self.goal_odom.copy()
+        previous = self.distance
+        self.distance = distance
+        info = {
+            "pose": pose,
+            "odom_pose": odom_pose,
+            "start_pose": self.start.copy(),
+            "collision": self.collided.copy(),
+            "goal_reached": reached,
+            "distance_to_goal": distance.copy(),
+            "sim_time": self.time.copy(),
+            "certified": self.certified.copy(),
+            "redraws": self.redraws.copy(),
+        }
+        return obs, info, previous
+
+    def _sense(self, j: int, las: LaserSource, pose: NDArray[np.float64]) -> NDArray[np.float32]:
+        """Laser ``j``'s scans of every robot at true poses ``pose`` (n, 3): the readings
+        (REP-117 ranges [m]) go to ``readings[j]``, the bounded observations are returned."""
+        if isinstance(las, SimulatedLMS200):
+            r, obs = self._simulated(j, las, pose)
+        else:
+            r = np.empty((self.n, las.geometry.n_beams))
+            obs = np.empty((self.n, las.geometry.n_beams), dtype=np.float32)
+            for k in range(self.n):
+                scan = las.measure(self.worlds[k], Pose2D(*pose[k]), float(self.time[k]),
+                                   self.rngs[k])
+                self._other_scans[(j, k)] = scan
+                r[k] = scan.ranges
+                obs[k] = scan.to_observation()
+        self.readings[j] = r
+        return obs
 
     def _simulated(self, j: int, las: SimulatedLMS200, pose: NDArray[np.float64]
                    ) -> tuple[NDArray[np.float64], NDArray[np.float32]]:
         n, b = self.n, las.n_beams
-        px, py, pc, ps, heading, per_beam = las.sensor_poses(pose, self.velocity)
+        per_beam = las.config.motion_distortion
+        px, py, pc, ps, heading = las.sensor_poses(pose, self.velocity)
         ranges = np.empty((n, b))
         index = np.empty((n, b), dtype=np.int64)
         for grid, rows in self._grid_groups():
             everyone = rows.size == n
             moving, lo, hi = self._moving_segments(rows)
-            if per_beam:
-                sel = (rows[:, None] * b + np.arange(b)).ravel()
-                args = (px[sel], py[sel], pc[sel], ps[sel]) if not everyone else (px, py, pc, ps)
+            if everyone:
+                args = (px, py, pc, ps)
             else:
-                args = (px, py, pc, ps) if everyone else (px[rows], py[rows], pc[rows], ps[rows])
+                sel = (rows[:, None] * b + np.arange(b)).ravel() if per_beam else rows
+                args = (px[sel], py[sel], pc[sel], ps[sel])
             r = ranges if everyone else np.empty((rows.size, b))
             i = index if everyone else np.empty((rows.size, b), dtype=np.int64)
             cast_rays(*args, las.beam_cos, las.beam_sin, per_beam, las.cast_range, grid, moving,
@@ -291,13 +313,17 @@ class Core:
         def directions(idx: NDArray[np.int64]) -> NDArray[np.float64]:
             return np.stack([worlds[k].segment_direction(idx[k]) for k in range(n)])
 
-        return las.readings(ranges, index, heading, directions, self.normals[:, self._normal_at[j]],
-                            self.uniforms[:, self._uniform_at[j]], self.bias[j])
+        return las.readings(ranges, index, heading, directions, self.normals,
+                            self.uniforms[:, self._uniform_at[j]], self.bias[j],
+                            self._normal_at[j])
 
     def _moving_segments(self, rows: NDArray[np.int64]
                          ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
         """The people's edges of robots ``rows`` (point-direction form) and each one's range."""
-        parts = [self.worlds[k].moving_pd for k in rows]
+        if not self._people:
+            zeros = np.zeros(rows.size, dtype=np.int64)
+            return np.zeros((0, 4)), zeros, zeros
+        parts = [self.worlds[k].moving_pd for k in rows.tolist()]
         counts = np.array([p.shape[0] for p in parts], dtype=np.int64)
         hi = np.cumsum(counts)
         lo = hi - counts
@@ -312,32 +338,10 @@ class Core:
             return las.scan(self.readings[j][k], float(self.time[k]))
         return self._other_scans[(j, k)]
 
-    def observe(self) -> tuple[dict[str, NDArray[Any]], dict[str, Any], NDArray[np.float64]]:
-        """Everyone's observation and info arrays after a step or reset, and the
-        distances to the goal before it (for the reward)."""
-        pose = self.pose()
-        scans = self.sense(pose)
-        obs = {("scan" if j == 0 else f"scan_{j}"): o for j, o in enumerate(scans)}
-        odo = self.odometry
-        b = POSITION_BOUND
-        obs["odometry"] = np.column_stack([np.minimum(np.maximum(odo.x, -b), b),
-                                           np.minimum(np.maximum(odo.y, -b), b),
-                                           odo.theta]).astype(np.float32)
-        obs["goal"] = self.goal_odom.copy()
-        previous = self.distance
-        self.distance = np.hypot(self.goal[:, 0] - pose[:, 0], self.goal[:, 1] - pose[:, 1])
-        info = {
-            "pose": pose,
-            "odom_pose": np.column_stack([odo.x, odo.y, wrap_angle(odo.theta)]),
-            "start_pose": self.start.copy(),
-            "collision": self.collided.copy(),
-            "goal_reached": self.distance <= self.reward_config.goal_tolerance,
-            "distance_to_goal": self.distance.copy(),
-            "sim_time": self.time.copy(),
-            "certified": np.array([bool(lay.certified) for lay in self.layouts]),
-            "redraws": np.array([int(lay.redraws) for lay in self.layouts], dtype=np.int64),
-        }
-        return obs, info, previous
+    def pose(self, k: int) -> Pose2D:
+        """Robot ``k``'s true pose (world frame)."""
+        a = self.angle[k]
+        return Pose2D(self.x[k], self.y[k], a if -math.pi < a <= math.pi else wrap(a))
 
     def reward(self, previous: NDArray[np.float64]) -> NDArray[np.float64]:
         """Each robot's reward for its latest step (see `CorridorEnv`)."""
@@ -348,3 +352,23 @@ class Core:
     def __repr__(self) -> str:
         return f"Core(n={self.n}, lasers={len(self.lasers)})"
 
+
+@njit(cache=True, error_model="numpy")
+def _state(x, y, angle, goal, ox, oy, otheta, bound, tolerance, pose, odom_pose, odom_obs,
+           distance, reached):
+    """The robots' true poses (headings wrapped), odometry poses and observations (positions
+    clipped to +/- ``bound``), distances to the goal and whether it is reached."""
+    for k in range(x.shape[0]):
+        a = angle[k]
+        pose[k, 0] = x[k]
+        pose[k, 1] = y[k]
+        pose[k, 2] = a if -math.pi < a <= math.pi else wrap(a)
+        odom_pose[k, 0] = ox[k]
+        odom_pose[k, 1] = oy[k]
+        odom_pose[k, 2] = otheta[k]
+        odom_obs[k, 0] = min(max(ox[k], -bound), bound)
+        odom_obs[k, 1] = min(max(oy[k], -bound), bound)
+        odom_obs[k, 2] = otheta[k]
+        d = math.hypot(goal[k, 0] - x[k], goal[k, 1] - y[k])
+        distance[k] = d
+        reached[k] = d <= tolerance

@@ -207,9 +207,8 @@ class CorridorEnv(gymnasium.Env):
         a = self._check_action(action)
         core = self.core
         core.rngs[0] = self.np_random
-        everyone = slice(None)
-        core.draw(everyone, _NONE)
-        core.step(a, everyone)
+        core.draw(_FIRST, _NONE)
+        core.step(a, _FIRST)
         obs, info, previous = core.observe()
         reward = float(core.reward(previous)[0])
         obs, info = self._one(obs, info)

@@ -115,25 +115,19 @@ class SimulatedLMS200:
     def sensor_poses(self, pose: NDArray[np.float64], velocity: NDArray[np.float64]
                      ) -> tuple[NDArray[np.float64], ...]:
         """Where the beams of n scans are cast from, for robot poses (n, 3) and world
-        velocities (vx, vy, omega) (n, 3): (px, py, cos, sin, heading, per_beam). Without
-        motion distortion these are one sensor pose per scan, shape (n,); with it one per
-        beam, shape (n * B,) (the robot moving on at its velocity while the mirror turns).
-        ``heading`` [rad] has shape (n, 1) or (n, B)."""
+        velocities (vx, vy, omega) (n, 3): (px, py, cos, sin, heading). Without motion
+        distortion one sensor pose per scan, shape (n,); with it one per beam, shape
+        (n * B,) (the robot moving on at its velocity while the mirror turns). ``heading``
+        [rad] has shape (n, 1) or (n, B)."""
+        n = pose.shape[0]
         m = self._mount
-        if self.config.motion_distortion:
-            t = self._times[None, :]
-            th = pose[:, 2:3] + velocity[:, 2:3] * t
-            ct, st = np.cos(th), np.sin(th)
-            px = pose[:, 0:1] + velocity[:, 0:1] * t + ct * m.x - st * m.y
-            py = pose[:, 1:2] + velocity[:, 1:2] * t + st * m.x + ct * m.y
-            heading = th + m.theta
-            return (px.ravel(), py.ravel(), np.cos(heading).ravel(), np.sin(heading).ravel(),
-                    heading, True)
-        c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
-        px = pose[:, 0] + c * m.x - s * m.y
-        py = pose[:, 1] + s * m.x + c * m.y
-        heading = pose[:, 2:3] + m.theta
-        return px, py, np.cos(heading[:, 0]), np.sin(heading[:, 0]), heading, False
+        per_beam = self.config.motion_distortion
+        times = self._times if per_beam else np.zeros(1)
+        size = n * times.shape[0]
+        px, py, pc, ps = (np.empty(size) for _ in range(4))
+        heading = np.empty((n, times.shape[0]))
+        _sensor_poses(pose, velocity, m.x, m.y, m.theta, times, px, py, pc, ps, heading)
+        return px, py, pc, ps, heading
 
     def true_ranges(self, world, pose: Pose2D, velocity: tuple[float, float, float] | None = None
                     ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
@@ -141,26 +135,26 @@ class SimulatedLMS200:
         the scanner's mount at robot pose ``pose`` in ``world``, with motion over the sweep
         if on (``velocity``: the robot's (vx, vy, omega); default the world's)."""
         vel = np.array([world.robot_velocity() if velocity is None else velocity])
-        px, py, pc, ps, heading, per_beam = self.sensor_poses(pose.as_array()[None, :], vel)
+        px, py, pc, ps, heading = self.sensor_poses(pose.as_array()[None, :], vel)
         r = np.empty(self.n_beams)
         index = np.empty(self.n_beams, dtype=np.int64)
-        world.cast_beams(px, py, pc, ps, self.beam_cos, self.beam_sin, per_beam, self.cast_range,
-                         r, index, self.sweep)
+        world.cast_beams(px, py, pc, ps, self.beam_cos, self.beam_sin,
+                         self.config.motion_distortion, self.cast_range, r, index, self.sweep)
         self._sensor_heading = heading
         return r, index
 
     def readings(self, ranges: NDArray[np.float64], index: NDArray[np.int64],
                  heading: NDArray[np.float64], directions: Any, normals: NDArray[np.float64],
-                 uniforms: NDArray[np.float64], bias: NDArray[np.float64],
+                 uniforms: NDArray[np.float64], bias: NDArray[np.float64], at: int = 0,
                  ) -> tuple[NDArray[np.float64], NDArray[np.float32]]:
         """Turn exact distances (n, B) into LMS readings: REP-117 ranges (float64) and the
         env's bounded observation (float32, invalid -> ``range_max``).
 
         ``index`` are the hit segment indices, ``heading`` the sensor headings [rad] (n, 1)
         or (n, B), ``directions(index)`` the unit directions (n, B, 2) of the hit segments
-        (for the incidence of weak echoes); ``normals`` (n, `n_normals`) and ``uniforms``
-        (n, `n_uniforms`) the scans' random numbers; ``bias`` (n, B) the systematic
-        offsets [m]. ``ranges`` may be modified (mixed pixels).
+        (for the incidence of weak echoes); ``normals[:, at:at + n_normals]`` and
+        ``uniforms`` (n, `n_uniforms`) the scans' random numbers; ``bias`` (n, B) the
+        systematic offsets [m]. ``ranges`` may be modified (mixed pixels).
         """
         c = self.config
         b = self.n_beams
@@ -183,8 +177,7 @@ class SimulatedLMS200:
             invalid |= uniforms[:, u:u + b] < c.dazzle_probability  # dazzle (1FFEh)
         r = np.empty(ranges.shape)  # fresh: callers keep it
         obs = np.empty(ranges.shape, dtype=np.float32)
-        noise = normals if c.sigma > 0.0 else np.zeros((1, 1))
-        _quantize(ranges, bias, noise, c.sigma, c.range_step, c.range_max, invalid, r, obs)
+        _quantize(ranges, bias, normals, at, c.sigma, c.range_step, c.range_max, invalid, r, obs)
         return r, obs
 
     def scan(self, ranges: NDArray[np.float64], stamp: float) -> Scan:
@@ -201,7 +194,7 @@ class SimulatedLMS200:
         """`measure` plus the scan's bounded float32 observation."""
         ranges, index = self.true_ranges(world, pose, velocity)
         normals = rng.standard_normal((1, self.n_normals))
-        uniforms = rng.random((1, self.n_uniforms))
+        uniforms = rng.random((1, self.n_uniforms))  # as the core draws them, in this order
         r, obs = self.readings(ranges[None, :], index[None, :], self._sensor_heading,
                                lambda i: world.segment_direction(i.reshape(-1)).reshape(1, -1, 2),
                                normals, uniforms, self.bias[None, :])
@@ -213,15 +206,37 @@ class SimulatedLMS200:
 
 
 @njit(cache=True, error_model="numpy")
-def _quantize(true_r, bias, noise, sigma, step, range_max, invalid, out_r, out_obs):
-    """Readings from exact ranges (n, B): add the systematic offset and the noise (``noise``
-    is read only when ``sigma > 0``), round to the range step, clamp at 0; no hit or beyond
-    ``range_max`` -> +inf, ``invalid`` -> nan; the observation reads ``range_max`` for both.
-    Element by element, so a scan gets the same bits alone and in a batch."""
+def _sensor_poses(pose, velocity, mx, my, mt, times, px, py, pc, ps, heading):
+    """Sensor poses of scan g at firing times ``times`` (one: no motion over the sweep):
+    the robot's pose moved on at its velocity, composed with the mount (mx, my, mt)."""
+    n_t = times.shape[0]
+    for g in range(pose.shape[0]):
+        for b in range(n_t):
+            t = times[b]
+            th = pose[g, 2] + velocity[g, 2] * t if n_t > 1 else pose[g, 2]
+            c, s = math.cos(th), math.sin(th)
+            i = g * n_t + b
+            x = pose[g, 0] + velocity[g, 0] * t if n_t > 1 else pose[g, 0]
+            y = pose[g, 1] + velocity[g, 1] * t if n_t > 1 else pose[g, 1]
+            px[i] = x + c * mx - s * my
+            py[i] = y + s * mx + c * my
+            h = th + mt
+            heading[g, b] = h
+            pc[i] = math.cos(h)
+            ps[i] = math.sin(h)
+
+
+@njit(cache=True, error_model="numpy")
+def _quantize(true_r, bias, normals, at, sigma, step, range_max, invalid, out_r, out_obs):
+    """Readings from exact ranges (n, B): add the systematic offset and the noise
+    ``sigma * normals[g, at + b]`` (read only when ``sigma > 0``), round to the range step,
+    clamp at 0; no hit or beyond ``range_max`` -> +inf, ``invalid`` -> nan; the observation
+    reads ``range_max`` for both. Element by element, so a scan gets the same bits alone
+    and in a batch."""
     for g in range(true_r.shape[0]):
         for b in range(true_r.shape[1]):
             t = true_r[g, b]
-            e = sigma * noise[g, b] if sigma > 0.0 else 0.0
+            e = sigma * normals[g, at + b] if sigma > 0.0 else 0.0
             v = math.floor((t + bias[g, b] + e) / step + 0.5) * step
             v = 0.0 if v < 0.0 else v
             bad = invalid[g, b]

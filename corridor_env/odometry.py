@@ -16,12 +16,13 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from corridor_env.config import OdometryConfig
 from corridor_env.geometry import Pose2D
 
-__all__ = ["OdometryConfig", "WheelErrors", "Odometry", "slip_factors"]
+__all__ = ["OdometryConfig", "WheelErrors", "Odometry", "wrap"]
 
 
 @dataclass(frozen=True)
@@ -40,12 +41,6 @@ class WheelErrors:
         return cls(1.0 + config.wheel_diameter_error * d0,
                    1.0 + config.wheel_diameter_error * d1,
                    1.0 + config.track_width_error * d2)
-
-
-def slip_factors(config: OdometryConfig, normals: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Ground-speed factors in [0, 1] from standard normals (..., 2) (left, right): a wheel
-    loses ``|N(0, slip)|`` of its motion, at most all of it."""
-    return np.maximum(1.0 - np.abs(normals) * config.slip, 0.0)
 
 
 class Odometry:
@@ -76,19 +71,45 @@ class Odometry:
         return Pose2D(self.x[k], self.y[k], self.theta[k])
 
     def advance(self, speeds: NDArray[np.float64], dt: float,
-                rows: NDArray[np.int64] | slice = slice(None)) -> None:
-        """Turn the wheels of robots ``rows`` at nominal surface speeds (len(rows), 2) [m/s]
-        for ``dt`` [s], count the whole ticks and integrate the poses from them (midpoint
-        rule on the arc)."""
-        exact = self.wheel_ticks_exact[rows] + speeds * (dt * self._ticks_per_metre)
-        ticks = np.floor(exact)
-        d = (ticks - self.ticks[rows]) * self._metres_per_tick
-        self.wheel_ticks_exact[rows] = exact
-        self.ticks[rows] = ticks
-        ds = 0.5 * (d[:, 0] + d[:, 1])
-        dth = (d[:, 1] - d[:, 0]) / self.track_width
-        theta = self.theta[rows]
-        mid = theta + 0.5 * dth
-        self.x[rows] += ds * np.cos(mid)
-        self.y[rows] += ds * np.sin(mid)
-        self.theta[rows] = np.remainder(theta + dth + math.pi, 2.0 * math.pi) - math.pi
+                rows: NDArray[np.int64] | None = None) -> None:
+        """Turn the wheels at nominal surface speeds [m/s] for ``dt`` [s], count the whole
+        ticks and integrate the poses from them (midpoint rule on the arc). ``rows``: the
+        robots that move (default all), ``speeds`` (n, 2) indexed by robot."""
+        if rows is None:
+            rows = np.arange(self.x.shape[0])
+        _dead_reckon(rows, speeds, dt * self._ticks_per_metre, self._metres_per_tick,
+                     self.track_width, self.wheel_ticks_exact, self.ticks, self.x, self.y,
+                     self.theta)
+
+
+@njit(cache=True, error_model="numpy")
+def _dead_reckon(rows, speeds, ticks_per_speed, metres_per_tick, track, exact, ticks, x, y,
+                 theta):
+    for j in range(rows.shape[0]):
+        r = rows[j]
+        d0 = _count(r, 0, speeds, ticks_per_speed, metres_per_tick, exact, ticks)
+        d1 = _count(r, 1, speeds, ticks_per_speed, metres_per_tick, exact, ticks)
+        ds = 0.5 * (d0 + d1)
+        dth = (d1 - d0) / track
+        mid = theta[r] + 0.5 * dth
+        x[r] += ds * math.cos(mid)
+        y[r] += ds * math.sin(mid)
+        a = theta[r] + dth  # wrapped to (-pi, pi]
+        theta[r] = a if -math.pi < a <= math.pi else wrap(a)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _count(r, side, speeds, ticks_per_speed, metres_per_tick, exact, ticks):
+    """Turn wheel ``side`` of robot r on; the distance [m] of its newly counted ticks."""
+    exact[r, side] += speeds[r, side] * ticks_per_speed
+    t = math.floor(exact[r, side])
+    d = (t - ticks[r, side]) * metres_per_tick
+    ticks[r, side] = t
+    return d
+
+
+@njit(cache=True, error_model="numpy")
+def wrap(a: float) -> float:
+    """``a`` [rad] shifted by whole turns into (-pi, pi] (numba; for values outside it)."""
+    r = a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
+    return r + 2.0 * math.pi if r <= -math.pi else (r - 2.0 * math.pi if r > math.pi else r)

@@ -15,8 +15,6 @@ from typing import Any
 
 import numpy as np
 
-from corridor_env.geometry import Pose2D
-
 __all__ = ["Renderer"]
 
 _WIDTH = 900  # [px] of a frame; the height follows the world's aspect ratio
@@ -70,8 +68,7 @@ class Renderer:
         gx, gy = px(np.array(world.goal))[0]
         pg.draw.circle(surface, _GOAL, (gx, gy),
                        max(4, int(core.reward_config.goal_tolerance * scale)), 2)
-        x, y, theta = core.pose()[k]
-        pose = Pose2D(x, y, theta)
+        pose = core.pose(k)
         for j, laser in enumerate(core.lasers):
             hits = core.scan(j, k).points()
             if len(hits):

@@ -185,7 +185,7 @@ class CorridorVectorEnv(VectorEnv):
             rows = np.flatnonzero(~self._pending)
             a = a[rows]
         else:
-            rows = slice(None)
+            rows = core.everyone
         core.draw(rows, restarting)
         core.step(a, rows)
         obs, info, previous = core.observe()

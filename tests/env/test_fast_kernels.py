@@ -140,7 +140,7 @@ def test_quantizer_equals_the_sensor_formula():
     step, range_max, sigma = 0.01, 81.82, 0.005
     r, obs = np.empty(true.shape), np.empty(true.shape, dtype=np.float32)
     shape = (n_rows, n_beams)
-    _quantize(true.reshape(shape), np.tile(bias, (n_rows, 1)), noise.reshape(shape), sigma, step,
+    _quantize(true.reshape(shape), np.tile(bias, (n_rows, 1)), noise.reshape(shape), 0, sigma, step,
               range_max, invalid.reshape(shape), r.reshape(shape), obs.reshape(shape))
     v = np.floor((true + np.tile(bias, n_rows) + sigma * noise) / step + 0.5) * step
     v = np.where(v < 0.0, 0.0, v)

@@ -8,7 +8,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from corridor_env.env import CorridorEnv
-from corridor_env.odometry import Odometry, OdometryConfig, WheelErrors, slip_factors
+from corridor_env.odometry import Odometry, OdometryConfig, WheelErrors
+from corridor_env.physics import wheel_speeds
 
 NO_ERRORS = {"slip": 0.0, "wheel_diameter_error": 0.0, "track_width_error": 0.0}
 
@@ -40,7 +41,7 @@ def test_robots_count_their_own_ticks():
     speeds = np.array([[0.2, 0.2], [0.0, 0.0], [-0.1, 0.3]])
     for _ in range(5):
         odo.advance(speeds, 0.1)
-    odo.advance(np.array([[1.0, 1.0]]), 0.1, np.array([1]))  # robot 1 alone
+    odo.advance(np.array([[9.0, 9.0], [1.0, 1.0], [9.0, 9.0]]), 0.1, np.array([1]))  # robot 1 alone
     assert odo.ticks[1, 0] == odo.ticks[1, 1] > 0 and odo.ticks[0, 0] == odo.ticks[0, 1]
     assert odo.theta[2] > 0.0 and odo.theta[0] == 0.0
     odo.reset(np.array([2]))
@@ -58,7 +59,13 @@ def test_wheel_errors_are_drawn_from_the_generator_with_the_configured_spread():
 
 
 def test_slip_only_loses_ground_speed():
-    f = slip_factors(OdometryConfig(slip=0.05), np.random.default_rng(0).standard_normal((500, 2)))
+    n = 500
+    rows = np.arange(n)
+    normals = np.random.default_rng(0).standard_normal((n, 2))
+    wheels, v, w = np.zeros((n, 2)), np.zeros(n), np.zeros(n)
+    wheel_speeds(rows, np.ones((n, 2)), wheels, np.ones((n, 2)), normals, 0.05, 1.0, 10.0,
+                 np.ones(n), v, w)
+    f = np.column_stack([v - w / 2, v + w / 2])  # the ground speed of each wheel at 1 m/s
     assert np.all((f >= 0) & (f <= 1)) and f.mean() == pytest.approx(1 - 0.05 * math.sqrt(2 / math.pi), abs=0.005)
 
 

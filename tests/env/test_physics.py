@@ -16,14 +16,15 @@ from corridor_env.world import World
 HL, HW = 0.3, 0.25
 
 
-def pymunk_touches(world, x, y, theta, movers=(), half=()):
+def pymunk_touches(world, x, y, theta):
+    """Whether pymunk finds the box touching a wall, and the deepest penetration [m]."""
     space = world.space
     body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
     body.position, body.angle = (x, y), theta
     shape = pymunk.Poly.create_box(body, (2 * HL, 2 * HW))
     space.add(body, shape)
     try:
-        hits = [q for q in space.shape_query(shape) if q.shape is not shape]
+        hits = [q for q in space.shape_query(shape) if q.shape.body is space.static_body]
         depth = max((-p.distance for q in hits for p in q.contact_point_set.points), default=0.0)
     finally:
         space.remove(body, shape)
