@@ -73,8 +73,8 @@ def _episode_report(record: dict[str, Any], out: Path) -> str:
     stem = out / "plots" / f"episode-{Path(c['scenario']).stem}-{c['localizer']}"
     title = f"closed loop: {c['scenario']}, {c['localizer']} + {c['planner']}, seed {c['seed']}"
     made = [
-        plots.plot_trajectories(f"{stem}-trajectory.png", walls, truth, {c["localizer"]: est},
-                                title=title),
+        plots.plot_error_along_path(f"{stem}-trajectory.png", walls, truth, est, title=title,
+                                    goal=r.get("goal")),
         plots.plot_error_vs_distance(f"{stem}-error.png", {c["localizer"]: distance_travelled(truth)},
                                      {c["localizer"]: np.hypot(*(est[:, :2] - truth[:, :2]).T)},
                                      title=title),

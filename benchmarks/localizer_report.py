@@ -166,7 +166,8 @@ def _plots(runs: Sequence[Mapping[str, Any]], out: Path) -> list[Path]:
             shown = {f"{n} (true path)": t for n, t in truths.items()}
             path_title = f"{title}: true paths driven by each localizer"
         made.append(plots.plot_trajectories(out / "plots" / f"{stem}-trajectories.png", walls,
-                                            truth, shown, title=path_title))
+                                            truth, shown, title=path_title,
+                                            goal=chosen[0]["result"].get("goal")))
         dist = {n: distance_travelled(t) for n, t in truths.items()}
         err = {n: np.hypot(*(estimates[n][:, :2] - truths[n][:, :2]).T) for n in estimates}
         made.append(plots.plot_error_vs_distance(out / "plots" / f"{stem}-error.png", dist, err,
@@ -176,7 +177,9 @@ def _plots(runs: Sequence[Mapping[str, Any]], out: Path) -> list[Path]:
         times.setdefault(r["config"]["localizer"], []).append(np.asarray(r["timing"]["update_s"]))
     made.append(plots.plot_update_times(out / "plots" / "update-times.png",
                                         {n: np.concatenate(t) for n, t in times.items()},
-                                        title="time per update, all runs"))
+                                        title="time per update, all runs",
+                                        median_targets_s=UPDATE_TARGETS_S,
+                                        p99_target_s=P99_TARGET_S))
     return made
 
 

@@ -189,7 +189,7 @@ def closed_loop_task(config: dict[str, Any], root: str) -> dict[str, Any]:
     tr = res.trace
     out = _scored(tr.estimate, tr.true_pose, tr.localizer_ok[1:], tr.stage_time[1:, 0],
                   list(tr.localizer_reason[1:]))
-    out.update(truth=tr.true_pose, outcome=res.outcome, success=bool(res.success),
+    out.update(truth=tr.true_pose, goal=res.goal, outcome=res.outcome, success=bool(res.success),
                collisions=int(res.collisions), steps=int(res.steps))
     return out
 
