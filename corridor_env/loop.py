@@ -157,7 +157,7 @@ def run_episode(config: LoopConfig | Mapping[str, Any] | None = None, *, env: An
         platform.close()  # on the hardware platforms this also stops the robot
 
 
-def run_on(platform: Platform, config: LoopConfig | Mapping[str, Any] | None = None, *,
+def run_on(platform: Platform, config: LoopConfig | Mapping[str, Any] | None = None, /, *,
            localizer_object: Any = None, observer: Callable[[Step], None] | None = None,
            **overrides: Any) -> EpisodeResult:
     """`run_episode` on an open ``platform`` (not closed here). ``localizer_object``: a
