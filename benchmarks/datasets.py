@@ -205,6 +205,7 @@ def _download(data: Dataset, file: DataFile, folder: Path, hint: str) -> Path:
 
     processor = pooch.Decompress(method="bzip2", name=file.name) if file.compressed else None
     expected = file.download_sha256 or file.sha256
+    pooch.get_logger().setLevel("WARNING")  # our own messages say what happens
     try:
         got = pooch.retrieve(file.url, known_hash=f"sha256:{expected}",
                              fname=Path(file.url).name, path=folder, processor=processor,

@@ -18,7 +18,10 @@ log and its relations (``intel``, ``aces``, ``fr079``, ``mit-csail``, ``mit-kill
 `benchmarks.datasets`) from a local mirror (``$CORRIDOR_ENV_DATA/<name>/`` or
 ``../shared/data/real/<name>/``), the user's cache, or a download with pooch checked by
 sha256; offline with none of them, one line says what to download and where to put it.
-``--log FILE --relations FILE`` scores any CARMEN log instead. The logs and relations come
+``--log FILE --relations FILE`` scores any CARMEN log instead, and ``--bag PATH
+--relations FILE`` a ROS 1 or ROS 2 bag (`hardware.bags`): scans from ``--scan-topic``,
+odometry from ``--odom-topic`` (nav_msgs/Odometry) or, without it, from the TF
+``--odom-frame`` -> ``--base-frame``. The logs and relations come
 from the Freiburg SLAM-evaluation collection (CC BY); cite Kuemmerle et al. 2009 and the
 recording's authors when using them.
 
@@ -124,8 +127,17 @@ def replay_localizer(localizer: localizers.Localizer, laser: LaserMessages, odom
     return tr.estimate, tr.localizer_ok[1:], tr.stage_time[1:, 0], res.refined
 
 
+def _read_log(path: str | Path, bag: dict[str, Any] | None) -> CarmenLog:
+    """A CARMEN log, or a bag read with the options in ``bag`` (`hardware.bags.read_bag`)."""
+    if bag is None:
+        return read_carmen(path)
+    from hardware.bags import read_bag
+
+    return read_bag(path, **bag)
+
+
 def _load(config: dict[str, Any]) -> tuple[CarmenLog, Relations]:
-    log = read_carmen(config["log"])
+    log = _read_log(config["log"], config.get("bag"))
     relations = read_relations(config["relations"])
     scans = config.get("scans")
     if scans is not None:
@@ -219,6 +231,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "download (default: intel, when no --log is given)")
     source.add_argument("--log", type=Path, default=None,
                         help="a CARMEN log to replay instead (needs --relations)")
+    source.add_argument("--bag", type=Path, default=None,
+                        help="a ROS 1 (*.bag) or ROS 2 (folder; sqlite3 or mcap) bag to replay "
+                             "instead (needs --relations); see --scan-topic, --odom-topic")
+    bag = parser.add_argument_group("bag options (with --bag)")
+    bag.add_argument("--scan-topic", default=None, metavar="TOPIC",
+                     help="sensor_msgs/LaserScan topic (default: /scan)")
+    bag.add_argument("--odom-topic", default=None, metavar="TOPIC",
+                     help="nav_msgs/Odometry topic; without it the odometry is taken from TF "
+                          "(/tf: --odom-frame -> --base-frame)")
+    bag.add_argument("--odom-frame", default=None, metavar="FRAME",
+                     help="TF parent frame of the odometry (default: odom)")
+    bag.add_argument("--base-frame", default=None, metavar="FRAME",
+                     help="the robot's TF frame (default: base_link); the laser's mount is "
+                          "the TF from it to the scans' frame_id")
     parser.add_argument("--relations", type=Path, default=None,
                         help="ground-truth relations file (default: the dataset's)")
     parser.add_argument("--localizers", nargs="+", default=None, metavar="SPEC",
@@ -301,10 +327,11 @@ def _plot(path: Path, records: list[dict[str, Any]]) -> None:
     fig.savefig(path, dpi=120)
 
 
-def _check_inputs(log_path: Path, relations_path: Path) -> None:
+def _check_inputs(log_path: Path, relations_path: Path, bag: dict[str, Any] | None = None
+                  ) -> None:
     """Read the log and the relations once before any work, so that a corrupt or empty
     file fails at once with one line naming it (and the line)."""
-    log = read_carmen(log_path)
+    log = _read_log(log_path, bag)
     if len(log.laser) < 2:
         raise ValueError(f"--log {log_path}: {len(log.laser)} laser scans; a replay needs 2 or more")
     read_relations(relations_path)
@@ -315,30 +342,62 @@ def data_paths(args: argparse.Namespace) -> tuple[Path, Path, tuple]:
     ``--log`` (with the Intel rows, the log this benchmark was built on) or the
     ``--dataset`` (default ``intel``), located or fetched (`benchmarks.datasets.locate`);
     ``--relations`` overrides the dataset's. One-line ValueErrors name what is missing."""
-    if args.log is not None:
+    if args.log is not None or args.bag is not None:
+        what = "--log" if args.log is not None else "--bag"
         if args.relations is None:
-            raise ValueError("--log needs --relations (the ground truth to score it on)")
-        paths, rows = (Path(args.log), Path(args.relations)), PAPER_ROWS
+            raise ValueError(f"{what} needs --relations (the ground truth to score it on)")
+        paths = (Path(args.log if args.log is not None else args.bag), Path(args.relations))
+        rows = PAPER_ROWS if args.log is not None else ()
+        if args.bag is not None and not paths[0].exists():
+            raise ValueError(f"--bag {paths[0]}: no such bag")
     else:
         data = dataset(args.dataset or "intel")
         rows = PAPER_ROWS_BY_DATASET.get(data.name, ())
         if args.relations is None and data.relations is None:
             raise ValueError(f"dataset {data.name} has no published relations: pass --relations")
-        relations = (Path(args.relations) if args.relations is not None
-                     else locate(data, data.relations))
-        paths = (locate(data, data.log), relations)
+        log = locate(data, data.log)
+        paths = (log, Path(args.relations) if args.relations is not None
+                 else locate(data, data.relations))
     for what, path in zip(("--log", "--relations"), paths, strict=True):
-        if not path.is_file():
+        if not path.is_file() and not (what == "--log" and args.bag is not None):
             raise ValueError(f"{what} {path}: no such file")
     return paths[0], paths[1], rows
+
+
+def bag_options(args: argparse.Namespace) -> dict[str, Any] | None:
+    """`hardware.bags.read_bag`'s options from ``--bag`` and the topic/frame flags (None
+    without ``--bag``; the flags without it are an error)."""
+    given = {k: getattr(args, k) for k in ("scan_topic", "odom_topic", "odom_frame", "base_frame")
+             if getattr(args, k) is not None}
+    if args.bag is None:
+        if given:
+            flag = "--" + next(iter(given)).replace("_", "-")
+            raise ValueError(f"{flag} needs --bag")
+        return None
+    return {"scan_topic": given.get("scan_topic", "/scan"), "odom_topic": given.get("odom_topic"),
+            "odom_frame": given.get("odom_frame", "odom"),
+            "base_frame": given.get("base_frame", "base_link")}
+
+
+def _bag_sha256(path: Path) -> str:
+    """sha256 over a bag file, or over the files of a bag folder (sorted by name)."""
+    if path.is_file():
+        return sha256_file(path)
+    import hashlib
+
+    h = hashlib.sha256()
+    for f in sorted(p for p in path.iterdir() if p.is_file()):
+        h.update(f.name.encode() + b"\0" + sha256_file(f).encode())
+    return h.hexdigest()
 
 
 def run(args: argparse.Namespace) -> int:
     opts = common_options(args)
     if opts.check:
         return run_check(opts)
+    bag = bag_options(args)
     log_path, relations_path, paper_rows = data_paths(args)
-    _check_inputs(log_path, relations_path)
+    _check_inputs(log_path, relations_path, bag)
     specs = args.localizers or [*localizers.available(), *ICP_VARIANTS]
     usable = []
     for spec in specs:
@@ -355,7 +414,8 @@ def run(args: argparse.Namespace) -> int:
     scans = args.scans if args.scans is not None else (QUICK_SCANS if opts.quick else None)
     if scans is not None and scans < 2:
         raise ValueError(f"--scans must be >= 2, got {scans}")
-    base = {"log": str(log_path.resolve()), "log_sha256": sha256_file(log_path),
+    base = {"log": str(log_path.resolve()), "bag": bag,
+            "log_sha256": sha256_file(log_path) if bag is None else _bag_sha256(log_path),
             "relations": str(relations_path.resolve()),
             "relations_sha256": sha256_file(relations_path), "scans": scans, "seed": 0}
     configs = [{**base, "localizer": spec} for spec in ["raw odometry", *specs]]

@@ -251,14 +251,30 @@ class EpisodeResult:
                 writer.write_laser(tr.scan(k), odom, laser_pose=Pose2D.from_array(tr.estimate[k]))
         return Path(path)
 
+    def save_bag(self, path: str | os.PathLike[str], storage: str | None = None,
+                 overwrite: bool = False) -> Path:
+        """A ROS bag (``*.bag`` ROS 1, else a ROS 2 bag folder, mcap for ``*.mcap``):
+        /scan, /odom, TF, /estimate and /ground_truth (`hardware.bags.write_episode_bag`)."""
+        from hardware.bags import write_episode_bag  # lazy: corridor_env never imports hardware
+
+        return write_episode_bag(self, path, storage=storage, overwrite=overwrite)
+
     def save_all(self, folder: str | os.PathLike[str], stem: str = "episode",
-                 overwrite: bool = False) -> list[Path]:
+                 overwrite: bool = False, bag: str | None = None) -> list[Path]:
         """JSON, CARMEN log and TUM files (estimate, and truth where there is one) into
-        ``folder``; if any of them exists, nothing is written unless ``overwrite``."""
+        ``folder``, and with ``bag`` (``"mcap"``, ``"sqlite3"`` or ``"ros1"``) a ROS bag
+        (``<stem>_bag`` folder or ``<stem>.bag``); if any of them exists, nothing is
+        written unless ``overwrite``."""
         out = Path(folder)
         paths = saved_paths(out, stem)
         if not self.has_truth:
             paths = paths[:3]
+        if bag not in (None, "mcap", "sqlite3", "ros1"):
+            raise ValueError(f"bag must be None, 'mcap', 'sqlite3' or 'ros1', got {bag!r}")
+        bag_path = None if bag is None else out / (f"{stem}.bag" if bag == "ros1" else f"{stem}_bag")
+        if bag_path is not None and bag_path.exists() and not overwrite:
+            raise ValueError(f"{bag_path} exists; refusing to overwrite it (allow it with "
+                             "overwrite / --overwrite)")
         for p in paths:
             new_path(p, overwrite)  # check them all before writing any
         out.mkdir(parents=True, exist_ok=True)
@@ -269,6 +285,9 @@ class EpisodeResult:
         ]
         if self.has_truth:
             saved.append(self.save_tum(paths[3], "true", overwrite=overwrite))
+        if bag_path is not None:
+            saved.append(self.save_bag(bag_path, storage=None if bag == "ros1" else bag,
+                                       overwrite=overwrite))
         return saved
 
 

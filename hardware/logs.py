@@ -267,6 +267,14 @@ def block_geometry(block: LaserMessages) -> ScanGeometry:
     return block.geometry if block.geometry is not None else carmen_geometry(block.n_beams)
 
 
+def _is_flaser_layout(g: ScanGeometry) -> bool:
+    """True when ``g`` has CARMEN's FLASER beam angles, to float32 precision (a ROS
+    LaserScan stores its angles as float32)."""
+    c = carmen_geometry(g.n_beams)
+    return (abs(g.angle_min - c.angle_min) <= 1e-6
+            and abs(g.angle_increment - c.angle_increment) <= 1e-7)
+
+
 def rep117_ranges(raw: NDArray[np.float64], no_return: float = NO_RETURN_M) -> NDArray[np.float64]:
     """CARMEN readings -> REP-117: >= ``no_return`` [m] is ``+inf``, <= 0 is ``-inf``
     (``nan`` stays)."""
@@ -622,8 +630,7 @@ class CarmenWriter:
         r = np.array(ranges, dtype=np.float64)
         if r.ndim != 1 or r.size < 1:
             raise ValueError(f"laser ranges must be a non-empty 1-D array, got shape {r.shape}")
-        flaser = geometry is None or (r.size > 1 and carmen_geometry(r.size).matches(
-            Scan(ranges=r, angle_min=geometry.angle_min, angle_increment=geometry.angle_increment)))
+        flaser = geometry is None or (r.size > 1 and _is_flaser_layout(geometry))
         no_return = NO_RETURN_M if flaser else geometry.range_max
         r[np.isnan(r) | (r >= no_return)] = _NO_RETURN_WRITTEN if flaser else no_return
         r[r <= 0.0] = 0.0
@@ -795,3 +802,94 @@ class LogLaser:
 
     def close(self) -> None:
         """Nothing to release (kept for the LaserSource protocol)."""
+
+
+# -- command line: convert between CARMEN logs and ROS bags ------------------------------
+
+_CARMEN_SUFFIXES = (".clf", ".log")
+
+
+def _log_kind(path: Path, what: str, must_exist: bool) -> str:
+    """``"carmen"`` or ``"bag"`` from a path's suffix (a folder is a ROS 2 bag)."""
+    if path.suffix in _CARMEN_SUFFIXES:
+        return "carmen"
+    if path.suffix in (".bag", ".mcap", ".db3") or (path.is_dir() if must_exist else path.suffix == ""):
+        return "bag"
+    raise ValueError(f"{what} {path}: unknown format (CARMEN: *.clf or *.log; ROS 1: *.bag; "
+                     "ROS 2: a bag folder, or *.mcap for mcap storage)")
+
+
+def convert(source: str | os.PathLike[str], target: str | os.PathLike[str], *,
+            scan_topic: str = "/scan", odom_topic: str | None = None, odom_frame: str = "odom",
+            base_frame: str = "base_link", storage: str | None = None,
+            overwrite: bool = False) -> Path:
+    """Convert a CARMEN log or a ROS bag into the other (or the same) format, each format
+    taken from the path (see `hardware.bags`); returns the written path."""
+    src, dst = Path(source), Path(target)
+    kinds = _log_kind(src, "IN", True), _log_kind(dst, "OUT", False)
+    if not src.exists():
+        raise ValueError(f"IN {src}: no such file or folder")
+    if kinds[0] == "carmen":
+        log = read_carmen(src)
+    else:
+        from hardware.bags import read_bag
+
+        log = read_bag(src, scan_topic=scan_topic, odom_topic=odom_topic, odom_frame=odom_frame,
+                       base_frame=base_frame)
+    if len(log.laser) == 0:
+        raise ValueError(f"IN {src}: no front laser scans to convert")
+    if kinds[1] == "carmen":
+        write_carmen(dst, log, overwrite=overwrite)
+        return dst
+    from hardware.bags import write_bag
+
+    return write_bag(log, dst, storage=storage, overwrite=overwrite)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m hardware.logs convert IN OUT``: see `convert`."""
+    from corridor_env.cli import ArgumentParser, add_version, run_cli
+
+    parser = ArgumentParser(prog="python -m hardware.logs",
+                            description="Recorded laser logs: convert between CARMEN logs and "
+                                        "ROS bags.")
+    add_version(parser)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    p = sub.add_parser("convert", help="convert IN to OUT, formats from the paths",
+                       description="Convert a CARMEN log (*.clf, *.log) or a ROS bag (ROS 1 "
+                                   "*.bag; ROS 2 bag folder, sqlite3 or mcap) into another "
+                                   "format. OUT: *.clf/*.log CARMEN, *.bag ROS 1, *.mcap a ROS 2 "
+                                   "bag folder with mcap storage, a name without suffix a ROS "
+                                   "2 bag folder with sqlite3 storage.")
+    p.add_argument("source", metavar="IN", type=Path)
+    p.add_argument("target", metavar="OUT", type=Path)
+    p.add_argument("--scan-topic", default="/scan", help="reading a bag: the LaserScan topic "
+                   "(default: %(default)s)")
+    p.add_argument("--odom-topic", default=None, help="reading a bag: a nav_msgs/Odometry "
+                   "topic; without it the odometry is the TF --odom-frame -> --base-frame")
+    p.add_argument("--odom-frame", default="odom", help="TF odometry parent frame "
+                   "(default: %(default)s)")
+    p.add_argument("--base-frame", default="base_link", help="the robot's frame "
+                   "(default: %(default)s)")
+    p.add_argument("--storage", choices=("sqlite3", "mcap"), default=None,
+                   help="ROS 2 storage (default: mcap for *.mcap, else sqlite3)")
+    p.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
+    args = parser.parse_args(argv)
+
+    def work() -> int:
+        kinds = (_log_kind(args.source, "IN", True), _log_kind(args.target, "OUT", False))
+        if args.target.exists() and not args.overwrite:
+            raise ValueError(f"OUT {args.target} exists; pass --overwrite to replace it")
+        out = convert(args.source, args.target, scan_topic=args.scan_topic,
+                      odom_topic=args.odom_topic, odom_frame=args.odom_frame,
+                      base_frame=args.base_frame, storage=args.storage, overwrite=args.overwrite)
+        print(f"{args.source} ({kinds[0]}) -> {out} ({kinds[1]})")
+        return 0
+
+    return run_cli("python -m hardware.logs", work)
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())
