@@ -157,6 +157,6 @@ def test_benchmark_real_offline_with_no_mirror_says_what_to_download(tmp_path, m
     with pytest.raises(DataUnavailable) as err:
         real_data.run(args)
     msg = str(err.value)
-    assert "\n" not in msg and "download http://127.0.0.1:9/aces.relations" in msg
-    assert str(tmp_path / "cache" / "aces" / "aces.relations") in msg
+    assert "\n" not in msg and "download http://127.0.0.1:9/aces.clf.bz2 and bunzip2 it" in msg
+    assert str(tmp_path / "cache" / "aces" / "aces.clf") in msg
     assert not (tmp_path / "out").exists()  # nothing ran
