@@ -60,6 +60,17 @@ class _RegisterOnImport(importlib.abc.MetaPathFinder):
         return spec
 
 
+def __getattr__(name: str) -> ModuleType:
+    """Submodules on first use, so ``corridor_env.scenarios.available()`` works after a
+    bare ``import corridor_env`` (the submodule is imported only then)."""
+    import importlib
+    import importlib.util
+
+    if not name.startswith("_") and importlib.util.find_spec(f"{__name__}.{name}") is not None:
+        return importlib.import_module(f"{__name__}.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 if "gymnasium" in sys.modules:
     _register(sys.modules["gymnasium"])
 elif not any(isinstance(f, _RegisterOnImport) for f in sys.meta_path):
