@@ -18,7 +18,7 @@ from corridor_env.geometry import Pose2D, Scan
 from corridor_env.laser_source import LaserSource, ScanGeometry, resolve_laser
 from corridor_env.lms200_model import LMS200Config, SimulatedLMS200
 from corridor_env.odometry import WheelErrors
-from corridor_env.scenarios import DEFAULT_LASERS, Scenario, load
+from corridor_env.scenarios import DEFAULT_LASERS, Scenario, load, with_start_goal
 from corridor_env.world import World
 
 __all__ = ["CorridorEnv", "RewardConfig", "RESET_OPTIONS", "POSITION_BOUND", "START_TRIES",
@@ -124,7 +124,9 @@ class CorridorEnv(gymnasium.Env):
     (x, y, theta), world frame), ``goal`` ((x, y), world frame). Without them start and
     goal are drawn from the scenario's jitter.
 
-    Constructor: ``scenario`` (built-in name, TOML path or `Scenario`); ``laser`` (None:
+    Constructor: ``scenario`` (built-in name, TOML path, ROS map_server YAML path or
+    `Scenario`); ``start``/``goal`` fix the scenario's start pose and goal (world frame,
+    no jitter; `corridor_env.scenarios.with_start_goal`); ``laser`` (None:
     a `SimulatedLMS200` with ``laser_config`` at each of the scenario's laser mounts; a
     `LaserSource` with its own ``mount``; ``"<name>:<target>"`` from the
     `corridor_env.laser_source.LASERS` registry, e.g. ``"lms200:<url>"`` for the real
@@ -151,13 +153,15 @@ class CorridorEnv(gymnasium.Env):
         reward_config: RewardConfig | Mapping[str, Any] | None = None,
         dt: float = 0.1,
         render_mode: str | None = None,
+        start: Any = None,
+        goal: Any = None,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, "
                              f"got {render_mode!r}")
         self.render_mode = render_mode
         self.dt = check_dt(dt)
-        self.scenario = load(scenario)
+        self.scenario = with_start_goal(load(scenario), start, goal)
         self.robot_config = build(RobotConfig, robot_config)
         self.odometry_config = build(OdometryConfig, odometry_config)
         self.reward_config = build(RewardConfig, reward_config)

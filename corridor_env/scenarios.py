@@ -41,6 +41,7 @@ __all__ = [
     "load",
     "available",
     "from_mapping",
+    "with_start_goal",
     "SCENARIO_DIR",
     "DEFAULT_LASERS",
 ]
@@ -227,7 +228,8 @@ class Scenario:
                       float(rng.uniform(0.0, 2.0 * m.length)))
             for m in self.movers
         )
-        return Layout(free, _boundary(free), start, goal, movers, tuple(obstacles))
+        walls = self.walls if not obstacles else _boundary(free)  # a map's walls: its occupied cells
+        return Layout(free, walls, start, goal, movers, tuple(obstacles))
 
 
 def wall_segments(walls: BaseGeometry) -> np.ndarray:
@@ -484,17 +486,23 @@ def available() -> list[str]:
 
 
 def load(spec: str | Path | Scenario) -> Scenario:
-    """A built-in scenario by name, a TOML file by path, or a `Scenario` as is."""
+    """A built-in scenario by name, a TOML file by path, a ROS ``map_server`` map by the
+    path of its YAML (`corridor_env.map_scenario.from_map`: start and goal chosen in its
+    free space unless given, see `with_start_goal`), or a `Scenario` as is."""
     if isinstance(spec, Scenario):
         return spec
     if not isinstance(spec, str | Path):
         raise ValueError(f"scenario must be a name, a path or a Scenario, got {type(spec).__name__}")
     path = Path(spec)
+    if path.suffix in (".yaml", ".yml"):
+        from corridor_env.map_scenario import from_map
+
+        return from_map(path)
     if path.suffix != ".toml":
         builtin = SCENARIO_DIR / f"{spec}.toml"
         if not builtin.is_file():
             raise ValueError(f"unknown scenario {str(spec)!r}; built-in: {', '.join(available())}"
-                             " (or give a path to a .toml file)")
+                             " (or give a path to a .toml file or a map_server .yaml map)")
         path = builtin
     try:
         text = path.read_text(encoding="utf-8")
@@ -505,3 +513,72 @@ def load(spec: str | Path | Scenario) -> Scenario:
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"{path}: invalid TOML: {exc}") from None
     return from_mapping(data, source=str(path.name if path.parent == SCENARIO_DIR else path))
+
+
+def with_start_goal(scenario: Scenario, start: Any = None, goal: Any = None) -> Scenario:
+    """``scenario`` with a fixed start pose ((x, y, theta) or `Pose2D`, world frame) and/or
+    goal ((x, y)), without jitter; each must lie in its free space."""
+    changes: dict[str, Any] = {}
+    if start is not None:
+        s = start if isinstance(start, Pose2D) else Pose2D(*_vector3(start, "start"))
+        changes |= {"start": s, "start_jitter": (0.0, 0.0, 0.0)}
+    if goal is not None:
+        changes |= {"goal": _point(goal, "goal"), "goal_jitter": (0.0, 0.0)}
+    for field in ("start", "goal"):
+        if field in changes:
+            v = changes[field]
+            x, y = (v.x, v.y) if isinstance(v, Pose2D) else v
+            if not scenario.free_space.contains(Point(x, y)):
+                raise ValueError(f"{scenario.source}: {field} ({x}, {y}) is not in free space")
+    return dataclasses.replace(scenario, **changes) if changes else scenario
+
+
+def _vector3(value: Any, what: str) -> tuple[float, float, float]:
+    try:
+        x, y, t = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} must be (x, y, theta), got {value!r}") from None
+    return x, y, t
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m corridor_env.scenarios {list,export}``: list the built-in scenarios, or
+    write one (or a TOML file) as a ROS map_server map (PGM/PNG + YAML)."""
+    from corridor_env.cli import ArgumentParser, add_version, run_cli
+
+    parser = ArgumentParser(prog="python -m corridor_env.scenarios",
+                            description="The scenario library: list it, export as maps.")
+    add_version(parser)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub.add_parser("list", help="the built-in scenarios")
+    ex = sub.add_parser("export", help="write a scenario as a map_server map (image + YAML)")
+    ex.add_argument("scenario", metavar="NAME", help="a built-in name or a .toml/.yaml path")
+    ex.add_argument("--out", type=Path, required=True, metavar="DIR",
+                    help="folder for NAME.yaml and its image (or a .yaml path)")
+    ex.add_argument("--resolution", type=float, default=0.05, metavar="M",
+                    help="cell size [m] (default: %(default)s)")
+    ex.add_argument("--format", choices=("pgm", "png"), default="pgm", help="image format")
+    ex.add_argument("--overwrite", action="store_true", help="replace existing files")
+    args = parser.parse_args(argv)
+
+    def work() -> int:
+        if args.command == "list":
+            print("\n".join(available()))
+            return 0
+        from corridor_env.map_scenario import export_map
+
+        if not (math.isfinite(args.resolution) and args.resolution > 0):
+            raise ValueError(f"--resolution must be > 0, got {args.resolution}")
+        sc = load(args.scenario)
+        path = export_map(sc, args.out, resolution=args.resolution, image_format=args.format,
+                          overwrite=args.overwrite)
+        print(f"{sc.name} -> {path}")
+        return 0
+
+    return run_cli("python -m corridor_env.scenarios", work)
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())
