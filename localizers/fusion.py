@@ -47,17 +47,20 @@ class FusionParams:
     m travelled)``; ``odom_floor``: ``(m, rad)`` added in quadrature (a stationary robot's
     encoders are not exact either). The defaults are the customary 10 % of the motion, 2 cm
     per radian and 0.02 rad (1.1 deg) per metre: a generic indoor differential drive, not a
-    fit to any log. ``line_sigma`` [m]: the systematic error of a line's position, the LMS
-    200's typical systematic range error (datasheet: +/-15 mm), which no number of points
-    averages away; it also bounds a line's direction by ``2 line_sigma / length``.
+    fit to any log. ``range_sigma`` [m]: the smallest scatter of a line's points taken
+    from its fit, the LMS 200's statistical range error (datasheet: 5 mm, 1 sigma).
+    ``line_sigma`` [m]: added to a line's position between two scans, which no number of
+    points averages away: the two scans' beams hit the wall at different places, and a
+    wall is flat to a few millimetres (the same 5 mm).
     ``gate_probability``: the chi-square test's confidence (0.99: a consistent laser
     estimate is rejected once in a hundred updates)."""
 
     use_odometry: bool = True
     fuse: bool = True
-    odom_noise: tuple[float, float, float, float] = (0.05, 0.02, 0.1, 0.05)
+    odom_noise: tuple[float, float, float, float] = (0.05, 0.02, 0.1, 0.14)
     odom_floor: tuple[float, float] = (0.001, 0.001)
-    line_sigma: float = 0.005
+    range_sigma: float = 0.005
+    line_sigma: float = 0.01
     gate_probability: float = 0.99
 
     def __post_init__(self) -> None:
@@ -72,9 +75,10 @@ class FusionParams:
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{type(self).__name__}.{name} must be True or False, "
                                  f"got {getattr(self, name)!r}")
-        if not self.line_sigma > 0.0 or not math.isfinite(self.line_sigma):
-            raise ValueError(f"{type(self).__name__}.line_sigma must be > 0 m, "
-                             f"got {self.line_sigma!r}")
+        for name in ("range_sigma", "line_sigma"):
+            value = getattr(self, name)
+            if not isinstance(value, int | float) or not 0.0 < value < math.inf:
+                raise ValueError(f"{type(self).__name__}.{name} must be > 0 m, got {value!r}")
         require_range(self, "gate_probability", 0.5, 1.0 - 1e-12)
 
 
@@ -112,29 +116,28 @@ def segment_rms(points: NDArray[np.float64], beams: NDArray[np.intp], segment: L
 
 def line_information(previous: Sequence[LineSegment], current: Sequence[LineSegment],
                      pairs: Sequence[tuple[int, int]], delta: Pose2D,
-                     rms: Sequence[tuple[float, float]], line_sigma: float
+                     rms: Sequence[tuple[float, float]], params: FusionParams
                      ) -> NDArray[np.float64]:
     """The information matrix of the motion ``delta`` (current sensor pose in the previous
-    frame) that matched lines give: per pair, the position of the current segment's middle
+    frame) that matched lines give. Per pair: the position of the current segment's middle
     along the previous line's normal (``J = [n_x, n_y, n . dR/dtheta m]``, variance
-    ``line_sigma^2`` plus each fit's ``rms^2 / n_points``) and the change of direction
-    (``J = [0, 0, 1]``, variance ``4 line_sigma^2 / L^2`` plus ``12 rms^2 / (n L^2)`` per
-    segment, ``L`` the shorter length). ``rms``: the fit residuals [m] of each pair's
-    (previous, current) segment."""
+    ``line_sigma^2 + rms_a^2 / n_a + rms_b^2 / n_b``) and the change of direction
+    (``J = [0, 0, 1]``, variance ``12 (rms_a^2 / (n_a L_a^2) + rms_b^2 / (n_b L_b^2))``, a
+    total least squares line's direction error). ``rms``: each pair's (previous, current)
+    fit residuals [m], at least ``range_sigma``."""
     info = np.zeros((3, 3))
     c, s = math.cos(delta.theta), math.sin(delta.theta)
-    for (i, j), (rms_a, rms_b) in zip(pairs, rms, strict=True):
+    for (i, j), fit_rms in zip(pairs, rms, strict=True):
         a, b = previous[i], current[j]
+        rms_a, rms_b = (max(r, params.range_sigma) for r in fit_rms)
         u = np.array([a.x1 - a.x0, a.y1 - a.y0]) / max(a.length, 1e-9)
         normal = np.array([-u[1], u[0]])
         mx, my = 0.5 * (b.x0 + b.x1), 0.5 * (b.y0 + b.y1)
         lever = np.array([-s * mx - c * my, c * mx - s * my])
-        na, nb = max(a.n_points, 2), max(b.n_points, 2)
-        var_offset = line_sigma ** 2 + rms_a ** 2 / na + rms_b ** 2 / nb
+        va, vb = rms_a ** 2 / max(a.n_points, 2), rms_b ** 2 / max(b.n_points, 2)
         j_offset = np.array([normal[0], normal[1], float(normal @ lever)])
-        info += np.outer(j_offset, j_offset) / var_offset
-        length = max(min(a.length, b.length), 1e-3)
-        var_angle = (4.0 * line_sigma ** 2 + 12.0 * (rms_a ** 2 / na + rms_b ** 2 / nb)) / length ** 2
+        info += np.outer(j_offset, j_offset) / (params.line_sigma ** 2 + va + vb)
+        var_angle = 12.0 * (va / max(a.length, 1e-3) ** 2 + vb / max(b.length, 1e-3) ** 2)
         info[2, 2] += 1.0 / var_angle
     return info
 

@@ -169,8 +169,7 @@ class LineMatchingLocalizer(ProfiledLocalizer):
                                features=segments, info=info)
         rms = [(segment_rms(prev_points, prev_beams, previous[i]),
                 segment_rms(points, beams, segments[j])) for i, j in assoc.pairs]
-        laser_info = line_information(previous, segments, assoc.pairs, delta, rms,
-                                      params.line_sigma)
+        laser_info = line_information(previous, segments, assoc.pairs, delta, rms, params)
         unobservable = () if assoc.crossing else (
             unobservable_axis(segments[assoc.pairs[0][1]].transformed(Pose2D(0, 0, mount.theta))),)
         if odom is not None and params.fuse:

@@ -161,7 +161,7 @@ def _run(stats: NDArray[np.float64], genes: NDArray[np.float64], width: NDArray[
             low = min(low, fitness[i])
         best[done] = low
         done += 1
-        if done > stall:
+        if done - 1 > stall:  # more than MaxStallGenerations generations run
             change, weights, w = 0.0, 0.0, 1.0
             for back in range(stall):  # the newest change first, weight 0.5^1, 0.5^2, ...
                 w *= 0.5

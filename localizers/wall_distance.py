@@ -57,7 +57,13 @@ from corridor_env.geometry import Pose2D, Scan, wrap_angle
 from localizers.base import Estimate
 from localizers.features.neighbours import neighbour_counts
 from localizers.features.segment import fit_line, scan_points
-from localizers.fusion import UNSEEN_VARIANCE, FusionParams, odometry_covariance, propagate
+from localizers.fusion import (
+    UNSEEN_VARIANCE,
+    FusionParams,
+    fuse,
+    odometry_covariance,
+    propagate,
+)
 from localizers.mounting import as_mount, sensor_motion
 from localizers.profiles import ProfiledLocalizer
 
@@ -242,6 +248,36 @@ THESIS_WALL_DISTANCE: dict[str, object] = {
 for the thesis's other choice)."""
 
 
+def _wall_increment(pairs: list[tuple[Wall, Wall]], x_odom: NDArray[np.float64],
+                    params: WallDistanceParams
+                    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The sensor motion ``(x, y, theta)`` that the (previous, current) walls give,
+    linearized at ``x_odom`` (one Gauss-Newton step; the directions no wall fixes keep
+    ``x_odom``), and its information matrix: per wall the current wall's middle on the
+    previous wall's line and the change of its direction, with the variances of
+    `localizers.fusion.line_information`."""
+    c, s = math.cos(x_odom[2]), math.sin(x_odom[2])
+    info, grad = np.zeros((3, 3)), np.zeros(3)
+    for a, b in pairs:
+        rms_a, rms_b = max(a.rms, params.range_sigma), max(b.rms, params.range_sigma)
+        va, vb = rms_a ** 2 / max(a.n_points, 2), rms_b ** 2 / max(b.n_points, 2)
+        normal = np.array([-math.sin(a.angle), math.cos(a.angle)])
+        rho = float(normal @ np.asarray(a.start))
+        mx, my = 0.5 * (b.start[0] + b.end[0]), 0.5 * (b.start[1] + b.end[1])
+        moved = np.array([c * mx - s * my + x_odom[0], s * mx + c * my + x_odom[1]])
+        lever = np.array([-s * mx - c * my, c * mx - s * my])
+        j = np.array([normal[0], normal[1], float(normal @ lever)])
+        weight = 1.0 / (params.line_sigma ** 2 + va + vb)
+        residual = float(normal @ moved) - rho
+        info += weight * np.outer(j, j)
+        grad += weight * residual * j
+        weight = 1.0 / (12.0 * (va / max(a.length, 1e-3) ** 2 + vb / max(b.length, 1e-3) ** 2))
+        residual = float(wrap_angle(x_odom[2] - float(_wrap_half(a.angle - b.angle))))
+        info[2, 2] += weight
+        grad[2] += weight * residual
+    return x_odom - np.linalg.pinv(info, rcond=1e-12) @ grad, info
+
+
 class WallDistanceLocalizer(ProfiledLocalizer):
     """Thesis section 5: the pose from the distances to axis-aligned walls; see the module
     docstring for the steps and the assumptions. ``profile="thesis"`` gives
@@ -255,6 +291,7 @@ class WallDistanceLocalizer(ProfiledLocalizer):
         self._sensor = pose.compose(self.params.laser_mount)
         self._covariance = np.zeros((3, 3))
         walls = self.find_walls(scan, self._sensor.theta)
+        self._walls = walls
         here = (self._sensor.x, self._sensor.y)
         # the map coordinate of each wall seen, with its count of inconsistent scans
         self._anchors = {key: [here[key % 2] + (1.0 if key < 2 else -1.0) * d, 0]
@@ -477,18 +514,56 @@ class WallDistanceLocalizer(ProfiledLocalizer):
         z[2], var[2] = theta, 1.0 / info
         return z, var
 
+    def _fused_update(self, previous: dict[str, Wall], walls: dict[str, Wall], motion: Pose2D,
+                      odom: Pose2D, info: dict[str, object]) -> Estimate:
+        """The fused profile: the change of each wall seen in both scans (its distance along
+        its normal and its direction, thesis 5.4 between consecutive scans) measures the
+        sensor's motion, which is fused with the odometry increment by their covariances
+        (`localizers.fusion.fuse`); no axis assumption is needed for an increment."""
+        p: WallDistanceParams = self.params
+        features = tuple(walls.values())
+        pairs = [(previous[c], w) for c, w in walls.items() if c in previous
+                 and abs(_wrap_half(previous[c].angle - w.angle)) < p.slope_range]
+        odom_cov = odometry_covariance(motion, p)
+        x_odom = motion.as_array()
+        unobservable: tuple[str, ...] = ()
+        if pairs:
+            x_laser, laser_info = _wall_increment(pairs, x_odom, p)
+            fused = fuse(x_odom, odom_cov, x_laser, laser_info, p.gate_probability)
+            info.update(chi2=fused.chi2, dof=fused.dof)
+            categories = {w.category for _, w in pairs}
+            unobservable = (() if "opposite" in categories and len(categories) > 1 else
+                            ("y",) if categories == {"opposite"} else ("x",))
+        if not pairs or not fused.accepted:
+            reason = ("no wall seen in both scans" if not pairs else
+                      f"wall changes inconsistent with odometry (chi2 {fused.chi2:.1f} on "
+                      f"{fused.dof} dof)")
+            self._covariance = propagate(self._sensor, self._covariance, motion, odom_cov)
+            self._sensor = self._sensor.compose(motion)
+            return self.carry_forward(odom, reason, features=features, info=info,
+                                      covariance=self._covariance)
+        delta = Pose2D.from_array(fused.x)
+        self._covariance = propagate(self._sensor, self._covariance, delta, fused.covariance)
+        self._sensor = self._sensor.compose(delta)
+        info["delta"] = delta
+        return Estimate(pose=self._sensor.compose(p.laser_mount.inverse()), features=features,
+                        unobservable=unobservable, info=info, covariance=self._covariance)
+
     def _update(self, scan: Scan, odom: Pose2D | None) -> Estimate:
         p: WallDistanceParams = self.params
         odom = odom if p.use_odometry else None
         mount = p.laser_mount
         motion = sensor_motion(odom if odom is not None else Pose2D(), mount)
         predicted = self._sensor.compose(motion)
-        if odom is not None:
-            self._covariance = propagate(self._sensor, self._covariance, motion,
-                                         odometry_covariance(motion, p))
         walls = self.find_walls(scan, predicted.theta)
         features = tuple(walls.values())
         info: dict[str, object] = {"walls": {c: w.distance for c, w in walls.items()}}
+        previous, self._walls = self._walls, walls
+        if odom is not None and p.fuse:
+            return self._fused_update(previous, walls, motion, odom, info)
+        if odom is not None:
+            self._covariance = propagate(self._sensor, self._covariance, motion,
+                                         odometry_covariance(motion, p))
         if not walls:
             return self._carry(predicted, odom, "no wall found", features=features, info=info)
         # theta from the side walls' slopes (the opposite wall without side walls)
