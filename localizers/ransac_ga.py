@@ -50,14 +50,17 @@ class RansacGAParams(MatlabGAParams, GAParams, RansacParams, LineMatchingParams)
 
 THESIS_RANSAC_GA: dict[str, Any] = {
     "use_odometry": False, "fuse": False,                   # 2.1: laser only
-    "threshold": 0.05, "min_points": 20,                    # 4.2: epsilon 5 cm, 20 points
+    "threshold": 0.05, "min_remaining": 20, "min_points": 3,  # 4.2: epsilon 5 cm, N 20
     "refit": False, "max_gap": math.inf, "pick": "first",   # 4.1 steps 2 and 6
     "length_tolerance": 0.01, "length_ratio": 0.0,          # eq. 3.9, delta_L = 1 cm
     "max_rotation": math.pi, "max_offset": math.inf, "prefer_crossing": False,
     "reference": "random",                                  # 3.8
     "pairs": "end_points", "solver": "matlab_ga", "max_jump": math.inf,  # 4.4, 4.5
 }
-"""The thesis profile (thresholds in the thesis's centimetres read in metres)."""
+"""The thesis profile (thresholds in the thesis's centimetres read in metres). Section 4.2
+sets the two numbers the steps name: epsilon (step 4) = 5 and the element number of step
+7 = 20, below which the extraction stops; step 6's count threshold is not given, so a line
+needs 3 points, one more than the two that drew it (with its density test, eq. 4.1)."""
 
 
 class RansacGALocalizer(LineMatchingLocalizer):

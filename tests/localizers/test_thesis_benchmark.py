@@ -1,4 +1,4 @@
-"""``python -m benchmarks thesis``: figures and counts of the thesis's experiments."""
+"""``python -m benchmarks thesis``: the thesis's experiments on its corridor, thesis profile."""
 
 import argparse
 import json
@@ -6,10 +6,11 @@ import json
 import numpy as np
 
 import benchmarks.thesis as thesis
-from localizers.features import scan_points, split_and_merge
+from corridor_env import scenarios
+from localizers.features import scan_points, split_merge_vertices
 
 
-def test_thesis_benchmark_writes_figures_and_consistent_counts(tmp_path, capsys):
+def test_thesis_benchmark_writes_figures_and_the_thesis_counts(tmp_path, capsys):
     parser = argparse.ArgumentParser()
     thesis.add_arguments(parser)
     assert thesis.run(parser.parse_args(["--out", str(tmp_path), "--quick"])) == 0
@@ -19,18 +20,23 @@ def test_thesis_benchmark_writes_figures_and_consistent_counts(tmp_path, capsys)
                    "fig6_2_local_minimum"):
         assert f"{figure}.png" in names
         assert (tmp_path / f"{figure}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    counts = json.loads((tmp_path / "counts.json").read_text())
+    record = json.loads((tmp_path / "thesis.json").read_text())
+    counts = record["experiments"]
+    assert {k: v["thesis"] for k, v in counts.items()} == {
+        "split_merge_0.20": 16, "split_merge_0.10": 26, "ransac": 18}
     first, *_ = thesis.corridor_scans(0)
-    pts, beams = scan_points(first)
-    assert counts["split_merge_0.20"]["segments"] == len(split_and_merge(pts, 0.20, beams=beams))
-    assert counts["split_merge_0.20"]["thesis"] == 16
-    assert counts["ransac_0.05_20"]["thesis"] == 18
-    # on this scan the finer threshold is the more detailed map, as in thesis 3.2
-    assert counts["split_merge_0.10"]["segments"] >= counts["split_merge_0.20"]["segments"]
-    assert counts["local_minimum"]["stuck"]  # the U trap is a local minimum
-    assert np.isfinite(counts["walls"]["scan_1"]["left"])
+    pts, _ = scan_points(first)
+    # one connected polyline: its vertices are the features
+    assert counts["split_merge_0.20"]["measured"] == len(split_merge_vertices(pts, 0.20)[0])
+    # the finer threshold gives the more detailed map, as in thesis 3.2
+    assert counts["split_merge_0.10"]["measured"] > counts["split_merge_0.20"]["measured"]
+    ransac = counts["ransac"]
+    assert ransac["measured"] == int(np.median(ransac["runs"])) and len(ransac["runs"]) == 20
+    assert record["local_minimum"]["stuck"]  # the U trap is a local minimum
+    assert "estimated_heading_rad" in record["walls"]
+    assert record["scenario"] == "itu_corridor" in scenarios.available()
     out = capsys.readouterr().out
-    assert "split & merge 0.20 m" in out and "thesis" in out
+    assert "split_merge_0.20" in out and "within +/-30 %" in out
 
 
 def test_thesis_check_reproduces_counts_and_detects_a_change(tmp_path, capsys):
@@ -39,9 +45,9 @@ def test_thesis_check_reproduces_counts_and_detects_a_change(tmp_path, capsys):
     assert thesis.run(parser.parse_args(["--out", str(tmp_path), "--quick"])) == 0
     assert thesis.run(parser.parse_args(["--check", str(tmp_path)])) == 0
     assert "identical" in capsys.readouterr().out
-    path = tmp_path / "counts.json"
-    counts = json.loads(path.read_text())
-    counts["split_merge_0.20"]["segments"] += 1
-    path.write_text(json.dumps(counts))
+    path = tmp_path / "thesis.json"
+    record = json.loads(path.read_text())
+    record["experiments"]["split_merge_0.20"]["measured"] += 1
+    path.write_text(json.dumps(record))
     assert thesis.run(parser.parse_args(["--check", str(tmp_path)])) == 1
-    assert "different [split_merge_0.20]" in capsys.readouterr().out
+    assert "experiments.split_merge_0.20" in capsys.readouterr().out
