@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from benchmarks import plots
+from benchmarks.localizer_specs import LASER_ONLY, base_name
 from benchmarks.metrics import distance_travelled, timing_stats
 from benchmarks.records import jsonable, write_json_atomic
 from benchmarks.report import Column, format_table, paired_comparisons, summarize
@@ -97,6 +98,14 @@ def _ordered(rows: list[dict[str, Any]], order: Sequence[str]) -> list[dict[str,
     return sorted(rows, key=lambda r: (r.get("mode", ""), rank.get(r.get("localizer"), len(rank))))
 
 
+def update_target(entry: str) -> float | None:
+    """The median update target of a row [s]: its method's (`UPDATE_TARGETS_S`), none for a
+    thesis profile (the thesis's own settings, e.g. Matlab's GA, are timed, not held to it)."""
+    if entry.endswith(LASER_ONLY):
+        return None
+    return UPDATE_TARGETS_S.get(base_name(entry))
+
+
 def timing_rows(runs: Sequence[Mapping[str, Any]], order: Sequence[str]) -> list[dict[str, Any]]:
     """Update times pooled over every run of each localizer, beside the targets."""
     rows = []
@@ -106,7 +115,7 @@ def timing_rows(runs: Sequence[Mapping[str, Any]], order: Sequence[str]) -> list
         if not times:
             continue
         stats = timing_stats(np.concatenate(times))
-        target = UPDATE_TARGETS_S.get(name)
+        target = update_target(name)
         meets = stats["update_p99_s"] <= P99_TARGET_S and (
             target is None or stats["update_median_s"] <= target)
         rows.append({"localizer": name, "updates": int(sum(t.size for t in times)), **stats,
@@ -178,7 +187,8 @@ def _plots(runs: Sequence[Mapping[str, Any]], out: Path) -> list[Path]:
     made.append(plots.plot_update_times(out / "plots" / "update-times.png",
                                         {n: np.concatenate(t) for n, t in times.items()},
                                         title="time per update, all runs",
-                                        median_targets_s=UPDATE_TARGETS_S,
+                                        median_targets_s={n: update_target(n) for n in times
+                                                          if update_target(n) is not None},
                                         p99_target_s=P99_TARGET_S))
     return made
 

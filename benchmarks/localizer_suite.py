@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 import localizers
+from benchmarks.localizer_specs import base_name, resolve, with_profiles
 from benchmarks.metrics import timing_stats, trajectory_metrics
 from benchmarks.options import CommonOptions, add_common_arguments, common_options
 from benchmarks.sweep import run_check, run_sweep
@@ -62,9 +63,11 @@ THESIS_FIRST = ("split_merge", "ransac_ga", "wall_distance", "odometry", "icp")
 
 
 def default_localizers() -> tuple[str, ...]:
-    """Every available localizer, the thesis's methods first."""
+    """Every available localizer, the thesis's methods first, each of them twice: "NAME
+    thesis (laser only)" and "NAME fused" (`benchmarks.localizer_specs`)."""
     names = localizers.available()
-    return tuple([n for n in THESIS_FIRST if n in names] + [n for n in names if n not in THESIS_FIRST])
+    return with_profiles([n for n in THESIS_FIRST if n in names]
+                         + [n for n in names if n not in THESIS_FIRST])
 REASONS_KEPT = 5
 
 
@@ -94,7 +97,7 @@ class SuiteConfig:
             raise ValueError(f"SuiteConfig.seeds must be >= 1, got {self.seeds}")
         if not self.localizers:
             raise ValueError("SuiteConfig.localizers is empty")
-        unknown = sorted(set(self.localizers) - set(localizers.available()))
+        unknown = sorted({base_name(n) for n in self.localizers} - set(localizers.available()))
         if unknown:
             raise ValueError(f"unknown localizer(s) {unknown}; available: {localizers.available()}")
         if not self.modes or set(self.modes) - set(MODES):
@@ -104,12 +107,15 @@ class SuiteConfig:
             raise ValueError(f"SuiteConfig.max_steps must be >= 2, got {self.max_steps}")
 
 
-def localizer_params(name: str, seed: int) -> dict[str, Any]:
-    """Overrides of ``name``'s defaults: its ``seed`` field (if any) set to ``seed``. (The
-    loop gives every localizer the platform's laser mount, in replays and closed loops.)"""
+def localizer_params(entry: str, seed: int) -> dict[str, Any]:
+    """Overrides of the defaults of the row ``entry`` (a name, a thesis profile or a
+    spec, `benchmarks.localizer_specs.resolve`): its parameters and its ``seed`` field
+    (if any) set to ``seed``. (The loop gives every localizer the platform's laser mount,
+    in replays and closed loops.)"""
+    name, params = resolve(entry)
     params_cls = localizers.registry.get(name).Params
     names = {f.name for f in fields(params_cls)} if params_cls is not type(None) else set()
-    return {"seed": int(seed)} if "seed" in names else {}
+    return {**params, "seed": int(seed)} if "seed" in names else params
 
 
 def recording_configs(suite: SuiteConfig) -> list[dict[str, Any]]:
@@ -171,7 +177,7 @@ def replay_task(config: dict[str, Any], root: str) -> dict[str, Any]:
     from corridor_env.loop import run_on  # imported lazily: it needs the planners
 
     traj = Trajectory.load(Path(root) / config["trajectory"], config["trajectory_sha256"])
-    res = run_on(traj.platform(), localizer=config["localizer"],
+    res = run_on(traj.platform(), localizer=base_name(config["localizer"]),
                  localizer_params=config["params"], planner=None, seed=config["seed"])
     tr = res.trace
     return _scored(tr.estimate, traj.truth, tr.localizer_ok[1:], tr.stage_time[1:, 0],
@@ -183,7 +189,7 @@ def closed_loop_task(config: dict[str, Any], root: str) -> dict[str, Any]:
     from corridor_env.loop import run_episode  # imported lazily: it needs the planners
 
     require_same_scenario(config)
-    res = run_episode(scenario=config["scenario"], localizer=config["localizer"],
+    res = run_episode(scenario=config["scenario"], localizer=base_name(config["localizer"]),
                       planner=config["planner"], use_map=config["use_map"], seed=config["seed"],
                       localizer_params=config["params"], max_steps=config["max_steps"])
     tr = res.trace

@@ -32,7 +32,6 @@ A localizer is named as in ``localizers.available()``, optionally with parameter
 from __future__ import annotations
 
 import argparse
-import ast
 import math
 import re
 import time
@@ -44,6 +43,7 @@ import numpy as np
 
 import localizers
 from benchmarks.datasets import DATASETS, dataset, locate
+from benchmarks.localizer_specs import parse_spec, resolve, with_profiles
 from benchmarks.options import add_common_arguments, common_options
 from benchmarks.records import sha256_file, write_json_atomic
 from benchmarks.relations import SHORT_GAP_S, score_relations
@@ -91,24 +91,6 @@ PAPER_ROWS_BY_DATASET = {
 """The paper's rows per registered dataset (design section 7); none for the others."""
 
 
-def parse_spec(spec: str) -> tuple[str, dict[str, Any]]:
-    """``"name"`` or ``"name:key=value,key=value"`` -> (name, params); values are Python
-    literals (numbers, booleans, strings)."""
-    name, _, rest = spec.partition(":")
-    params: dict[str, Any] = {}
-    for item in filter(None, rest.split(",")):
-        key, eq, text = item.partition("=")
-        if not eq or not key.strip():
-            raise ValueError(f"localizer spec {spec!r}: expected key=value, got {item!r}")
-        try:
-            params[key.strip()] = ast.literal_eval(text.strip())
-        except (ValueError, SyntaxError):
-            params[key.strip()] = text.strip()
-    if not name:
-        raise ValueError(f"localizer spec {spec!r} has no name")
-    return name, params
-
-
 def replay_localizer(localizer: localizers.Localizer, laser: LaserMessages, odom: np.ndarray,
                      mount: Pose2D = Pose2D(),
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
@@ -149,7 +131,8 @@ def _load(config: dict[str, Any]) -> tuple[CarmenLog, Relations]:
 
 def replay_task(config: dict[str, Any], root: str) -> dict[str, Any]:
     """Config: ``log``, ``relations`` (paths; their sha256 in ``log_sha256`` and
-    ``relations_sha256`` key the record), ``localizer`` (a spec, see `parse_spec`;
+    ``relations_sha256`` key the record), ``localizer`` (a row name, see
+    `benchmarks.localizer_specs`;
     ``"raw odometry"`` scores the log's odometry itself), ``scans`` (first N scans, or
     None for all)."""
     log, relations = _load(config)
@@ -160,7 +143,7 @@ def replay_task(config: dict[str, Any], root: str) -> dict[str, Any]:
     if config["localizer"] == "raw odometry":
         poses, ok, elapsed = odom, np.ones(len(log.laser) - 1, dtype=bool), np.zeros(0)
     else:
-        name, params = parse_spec(config["localizer"])
+        name, params = resolve(config["localizer"])
         try:
             mount = log_mount(log)
             kind = localizers.registry.get(name).Params
@@ -249,7 +232,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="ground-truth relations file (default: the dataset's)")
     parser.add_argument("--localizers", nargs="+", default=None, metavar="SPEC",
                         help="localizers to replay, 'name' or 'name:key=value,...' (default: "
-                             "every registered one plus " + " and ".join(ICP_VARIANTS) + ")")
+                             "every registered one, the thesis methods as 'NAME thesis (laser "
+                             "only)' and 'NAME fused', plus " + " and ".join(ICP_VARIANTS) + ")")
     parser.add_argument("--scans", type=int, default=None, metavar="N",
                         help=f"replay only the first N scans (--quick: {QUICK_SCANS})")
 
@@ -398,10 +382,10 @@ def run(args: argparse.Namespace) -> int:
     bag = bag_options(args)
     log_path, relations_path, paper_rows = data_paths(args)
     _check_inputs(log_path, relations_path, bag)
-    specs = args.localizers or [*localizers.available(), *ICP_VARIANTS]
+    specs = args.localizers or [*with_profiles(localizers.available()), *ICP_VARIANTS]
     usable = []
     for spec in specs:
-        name, params = parse_spec(spec)
+        name, params = resolve(spec)
         try:
             localizers.make(name, **params)  # fail fast on unknown names and bad parameters
         except ImportError as exc:  # a built-in whose module is not installed

@@ -110,7 +110,12 @@ def test_recording_is_deterministic_and_tamper_evident(tmp_path):
 def test_quick_defaults_and_overrides():
     quick = localizer_suite.default_suite(True)
     assert quick.scenarios == ("straight", "l_turn") and quick.seeds == 2
-    assert quick.localizers[:3] == ("split_merge", "ransac_ga", "wall_distance")
+    assert quick.localizers[:6] == tuple(f"{n} {p}" for n in ("split_merge", "ransac_ga",
+                                                               "wall_distance")
+                                         for p in ("thesis (laser only)", "fused"))
+    assert localizer_suite.localizer_params("ransac_ga thesis (laser only)", 3) == {
+        "profile": "thesis", "seed": 3}
+    assert localizer_suite.localizer_params("odometry", 3) == {}
     assert quick.modes == ("replay", "closed_loop")
     replay = localizer_suite.default_suite(True, modes=("replay",), seeds=None)
     assert replay.modes == ("replay",) and replay.seeds == 2
