@@ -25,7 +25,8 @@ def corridor_run(steps=4, seed=0):
         poses.append(pose)
         pose = pose.compose(Pose2D(0.1, 0.0, 0.02))
     scans = [cast(office_corridor(), p, noise=0.003, rng=rng) for p in poses]
-    odom = [b.relative_to(a).compose(Pose2D(0.03, 0.01, 0.017)) for a, b in zip(poses, poses[1:])]
+    odom = [b.relative_to(a).compose(Pose2D(0.03, 0.01, 0.017))
+            for a, b in zip(poses[:-1], poses[1:], strict=True)]
     return scans, odom, poses
 
 
@@ -60,7 +61,7 @@ def test_the_thesis_settings_are_the_thesis_s():
     assert (sm.length_tolerance, sm.length_ratio, sm.reference) == (0.01, 0.0, "random")
     assert (sm.pairs, sm.solver, sm.max_jump) == ("end_points", "msac", math.inf)
     rg = localizers.make("ransac_ga", profile="thesis").params
-    assert (rg.threshold, rg.min_points, rg.pick, rg.refit, rg.max_gap) == (
+    assert (rg.threshold, rg.min_remaining, rg.pick, rg.refit, rg.max_gap) == (
         0.05, 20, "first", False, math.inf)
     assert (rg.solver, rg.ga_population, rg.ga_elite_count, rg.ga_crossover_fraction,
             rg.ga_max_generations, rg.ga_max_stall_generations, rg.ga_function_tolerance) == (
