@@ -10,15 +10,19 @@ The digital twin is `hardware.twin.TwinPlatform`.
 from __future__ import annotations
 
 import os
+import time
 from collections.abc import Mapping
+from dataclasses import dataclass, field
 from typing import Any
 
-from corridor_env.geometry import Pose2D
-from corridor_env.platform import Body, ReplayPlatform
+from corridor_env.config import build, require_positive
+from corridor_env.geometry import Pose2D, Scan
+from corridor_env.platform import Body, PlatformFault, Reading, ReplayPlatform, Task
 from corridor_env.recorder import MOUNT_PARAMS
+from hardware.drives import DrivePair, DrivesConfig, open_network, parse_can
 from hardware.logs import CarmenLog, read_carmen, scan_of
 
-__all__ = ["LogPlatform", "log_mount"]
+__all__ = ["LogPlatform", "log_mount", "RobotSettings", "RobotPlatform"]
 
 
 def log_mount(log: CarmenLog, rear: bool = False) -> Pose2D:
@@ -65,3 +69,123 @@ class LogPlatform(ReplayPlatform):
                              f"rear, scans; got {sorted(params)}")
         return cls(params["log"], rear=bool(params.get("rear", False)), scans=params.get("scans"))
 
+
+
+@dataclass(frozen=True)
+class RobotSettings:
+    """The real robot: ``can`` (``interface:channel``) at ``bitrate`` [bit/s] for the
+    drives (``drives``: `DrivesConfig` fields); ``lasers`` the LMS 200s' pyserial URLs at
+    ``mounts`` (x [m], y [m], theta [rad]) on the robot, read at ``lms_baud`` in ``units``
+    (``lms_options``: more `hardware.lms200.driver.DriverConfig` fields); the footprint
+    ``length`` x ``width`` [m]; ``goal_tolerance`` [m]."""
+
+    can: str
+    bitrate: int = 1_000_000
+    drives: Mapping[str, Any] = field(default_factory=dict)
+    lasers: tuple[str, ...] = ("/dev/ttyUSB0",)
+    mounts: tuple[tuple[float, float, float], ...] = ((0.25, 0.0, 0.0),)
+    lms_baud: int = 38400
+    units: str = "cm"
+    lms_options: Mapping[str, Any] = field(default_factory=dict)
+    length: float = 0.6
+    width: float = 0.5
+    goal_tolerance: float = 0.3
+
+    def __post_init__(self) -> None:
+        parse_can(self.can)
+        object.__setattr__(self, "lasers", tuple(self.lasers))
+        object.__setattr__(self, "mounts", tuple(tuple(float(v) for v in m) for m in self.mounts))
+        if not self.lasers or len(self.mounts) != len(self.lasers):
+            raise ValueError(f"RobotSettings: one mount per laser, got {len(self.lasers)} "
+                             f"laser(s) and {len(self.mounts)} mount(s)")
+        if any(len(m) != 3 for m in self.mounts):
+            raise ValueError(f"RobotSettings.mounts must be (x, y, theta) each, got {self.mounts}")
+        require_positive(self, "length", "width", "goal_tolerance")
+
+
+class RobotPlatform:
+    """Real LMS 200 lasers and real CiA 402 drives: no ground truth, no map. The goal is
+    the loop's ``goal`` (world frame = the frame of ``start``, default the origin); without
+    one it runs open loop. Each step sends the wheel command, waits for each laser's next
+    scan (the lasers pace the loop), then SYNCs the drives for the odometry at that scan.
+    A laser that stops delivering, a drive fault, a lost heartbeat or a dead bus stop the
+    drives (`hardware.drives.DrivePair`) and end the run with the reason; so does closing
+    it (Ctrl-C, any exception)."""
+
+    has_truth = False
+    stages = ("serial", "can")
+
+    def __init__(self, settings: RobotSettings) -> None:
+        self.settings = settings
+        self.drives_config = build(DrivesConfig, dict(settings.drives))
+        d = self.drives_config
+        self.body = Body(track_width=d.track_width, max_wheel_speed=d.max_wheel_speed,
+                         max_wheel_accel=d.max_wheel_accel, length=settings.length,
+                         width=settings.width, dt=d.control_period_s)
+        self.mounts = tuple(Pose2D(*m) for m in settings.mounts)
+        self._parts: list[Any] = []
+        self.drives: DrivePair | None = None
+        self._lasers: list[Any] = []
+
+    @classmethod
+    def from_config(cls, cfg: Any) -> RobotPlatform:
+        """``platform_params``: `RobotSettings` fields (``can`` required)."""
+        return cls(build(RobotSettings, dict(cfg.platform_params)))
+
+    def reset(self, seed: int, start: tuple[float, float, float] | None = None,
+              goal: tuple[float, float] | None = None) -> tuple[Task, Reading]:
+        from hardware.lms200.driver import LMS200, LMS200Error
+
+        self.close()
+        s = self.settings
+        try:
+            network = open_network(s.can, s.bitrate)
+        except ConnectionError as err:
+            raise PlatformFault(str(err)) from None
+        self._parts.append(network.disconnect)
+        self.drives = DrivePair(network, self.drives_config, bus=s.can)
+        self._parts.append(self.drives.close)
+        self.drives.start()
+        try:
+            for url in s.lasers:
+                self._lasers.append(LMS200(url, baud=s.lms_baud, units=s.units,
+                                           **dict(s.lms_options)))
+                self._parts.append(self._lasers[-1].close)
+        except (LMS200Error, ValueError) as err:
+            self.close()
+            raise PlatformFault(f"laser {url} did not start: {err}") from None
+        scans = self._scans()
+        wheels = self.drives.sync()
+        task = Task(start=Pose2D(*start) if start is not None else Pose2D(), goal=goal,
+                    goal_tolerance=s.goal_tolerance)
+        return task, Reading(time=time.time(), scans=scans, odom=wheels.odometry)
+
+    def _scans(self) -> tuple[Scan, ...]:
+        from hardware.lms200.driver import LMS200Error
+
+        out = []
+        for laser in self._lasers:
+            try:
+                out.append(laser.read_scan(newest=True))
+            except LMS200Error as err:
+                self.drives.trip(f"laser on {laser.url} stopped delivering")
+                raise PlatformFault(f"laser on {laser.url} stopped delivering ({err}); "
+                                    f"drives stopped: {self.drives.fault}") from None
+        return tuple(out)
+
+    def step(self, left: float, right: float) -> Reading:
+        t0 = time.perf_counter()
+        self.drives.command(left, right)
+        t1 = time.perf_counter()
+        scans = self._scans()
+        t2 = time.perf_counter()
+        wheels = self.drives.sync()
+        t3 = time.perf_counter()
+        return Reading(time=time.time(), scans=scans, odom=wheels.odometry,
+                       timing={"serial": t2 - t1, "can": (t1 - t0) + (t3 - t2)})
+
+    def close(self) -> None:
+        """Stop and disable the drives, stop the lasers, release the bus and the ports."""
+        while self._parts:
+            self._parts.pop()()
+        self._lasers = []

@@ -149,3 +149,37 @@ def test_bad_can_specs_are_named(spec, message):
 def test_an_unopenable_bus_is_one_line():
     with pytest.raises(ConnectionError, match=r"cannot open CAN bus socketcan:nonexistent0"):
         open_network("socketcan:nonexistent0")
+
+
+def test_command_line_info_spin_and_stop(bus, capsys):
+    from hardware.drives.__main__ import main
+
+    channel, (left, right), _ = bus
+    can = ["--can", f"virtual:{channel}"]
+    assert main(["info", *can]) == 0
+    out = capsys.readouterr().out
+    assert "left drive (node 1)" in out and "right drive (node 2)" in out
+    assert "vendor 0x000000FB product 0x00001234 revision 0x00002100 serial 4711" in out
+    assert "state 'switch on disabled'" in out and "error 0x0000: no error" in out
+    assert main(["spin", *can, "--speed", "0.1", "--seconds", "0.5"]) == 0
+    out = capsys.readouterr().out
+    assert "wheels +0.1" in out and "odometry x +0.0" in out
+    assert left.position > 0 and right.position < 0  # the right motor is mirrored
+    assert left.state == right.state == "switch on disabled"  # stopped and disabled after
+    left.state = "operation enabled"
+    assert main(["stop", *can]) == 0
+    assert left.controlwords[-2:] == [0x02, 0x00] and left.state == "switch on disabled"
+    assert "left drive (node 1): switch on disabled" in capsys.readouterr().out
+
+
+def test_command_line_errors_are_one_line(bus, capsys):
+    from hardware.drives.__main__ import main
+
+    channel, nodes, _ = bus
+    assert main(["info", "--can", "can0"]) == 2
+    assert capsys.readouterr().err.strip() == ("error: --can must be INTERFACE:CHANNEL "
+                                               "(e.g. socketcan:can0), got 'can0'")
+    assert main(["spin", "--can", f"virtual:{channel}", "--speed", "9"]) == 2
+    assert main(["info", "--can", f"virtual:{channel}", "--right-node", "9"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("error: right drive (node 9): reading 0x1018:1 failed")

@@ -133,3 +133,26 @@ def test_command_line_replays_a_log(capsys):
     assert "outcome: end of log" in printed and "median latency [ms]: localize" in printed
     assert status == 0
     assert main(["--platform", "nowhere"]) == 2
+
+
+def test_benchmarks_real_scores_a_recorded_run(tmp_path):
+    from benchmarks.real_data import replay_task
+
+    path = tmp_path / "run.clf"
+    sim = run_episode(localizer="odometry", seed=4, max_steps=60, record=str(path), **SHORT)
+    tr = sim.trace
+    lines = []  # ground-truth relations (Kuemmerle et al. format) from the simulator's truth
+    for k in range(0, len(tr.time) - 10, 5):
+        d = Pose2D.from_array(tr.true_pose[k + 10]).relative_to(Pose2D.from_array(tr.true_pose[k]))
+        lines.append(f"{tr.time[k]:.6f} {tr.time[k + 10]:.6f} {d.x:.6f} {d.y:.6f} 0 0 0 "
+                     f"{d.theta:.6f}")
+    (tmp_path / "run.relations").write_text("\n".join(lines) + "\n")
+    config = {"log": str(path), "relations": str(tmp_path / "run.relations"), "scans": None}
+    raw = replay_task({**config, "localizer": "raw odometry"}, str(tmp_path))
+    loop = replay_task({**config, "localizer": "odometry"}, str(tmp_path))
+    assert raw["relations"] == len(lines) and raw["scans"] == 61
+    # the recorded wheel odometry drifts a little from the truth over 1 s, and replaying
+    # it through the odometry localizer gives the same figure
+    assert 0.0 < raw["score"]["trans_m"]["mean"] < 0.05
+    assert loop["score"]["trans_m"]["mean"] == pytest.approx(raw["score"]["trans_m"]["mean"],
+                                                             abs=1e-5)
