@@ -254,7 +254,7 @@ class TwinPlatform:
         node = self._nodes[0 if self.config.fault_drive == "left" else 1]
         if fault == "drive":
             node.inject_fault(self.config.fault_code)
-            deadline = time.monotonic() + 2.0
+            deadline = time.monotonic() + 10.0
             while self.drives.fault is None and time.monotonic() < deadline:
                 time.sleep(0.001)  # the host hears the EMCY (well under a control period)
         elif fault == "heartbeat":

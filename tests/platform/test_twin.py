@@ -13,10 +13,15 @@ from hardware.drives.cia402 import State
 from hardware.twin import TwinConfig, TwinPlatform
 
 SHORT = dict(start=(1.5, 0.0, 0.0), goal=(7.0, 0.0))
+# Wall-clock limits wide enough that a loaded CI machine never trips them, except the one
+# a test is about (the plant stands still while the host stalls, so they are harmless).
+PATIENT = {"watchdog_s": 10.0, "heartbeat_timeout_s": 10.0, "master_timeout_s": 10.0,
+           "pdo_timeout_s": 10.0}
 
 
-def _run(goal=SHORT["goal"], **twin):
-    platform = TwinPlatform("straight", config=TwinConfig(**twin))
+def _run(goal=SHORT["goal"], drives=None, **twin):
+    config = TwinConfig(drives={**PATIENT, **(drives or {})}, **twin)
+    platform = TwinPlatform("straight", config=config)
     try:
         result = run_on(platform, localizer="split_merge", planner="wavefront", seed=0,
                         platform="twin", start=SHORT["start"], goal=goal)
@@ -51,7 +56,8 @@ def test_a_drive_fault_stops_the_robot_within_0_2_s_and_is_named():
 
 def test_a_lost_heartbeat_stops_the_robot():
     # the host notices after heartbeat_timeout_s of wall time: a goal far enough away
-    platform, result = _run(fault="heartbeat", fault_step=10, fault_drive="left", goal=(27.0, 0.0))
+    platform, result = _run(fault="heartbeat", fault_step=10, fault_drive="left", goal=(27.0, 0.0),
+                            drives={"heartbeat_timeout_s": 1.0})
     assert result.outcome == "fault"
     assert re.search(r"left drive \(node 1\): heartbeat lost \(none for \d+\.\d+ s", result.fault)
     assert all(n.velocity == 0.0 and n.state is not State.OPERATION_ENABLED
@@ -59,7 +65,7 @@ def test_a_lost_heartbeat_stops_the_robot():
 
 
 def test_a_cut_laser_link_stops_the_robot():
-    platform, result = _run(fault="laser", fault_step=10)
+    platform, result = _run(fault="laser", fault_step=10, drives={"watchdog_s": 1.0})
     assert result.outcome == "fault"
     assert f"laser on {platform.url} stopped delivering" in result.fault
     assert "watchdog: no wheel command" in result.fault
@@ -68,7 +74,7 @@ def test_a_cut_laser_link_stops_the_robot():
 
 
 def test_can_bus_off_stops_the_drives_by_their_own_heartbeat_watch():
-    platform, result = _run(fault="bus_off", fault_step=10)
+    platform, result = _run(fault="bus_off", fault_step=10, drives={"master_timeout_s": 1.0})
     assert result.outcome == "fault"
     assert re.search(r"CAN bus virtual:twin-\S+: cannot send \(controller is bus-off\)",
                      result.fault)
