@@ -10,10 +10,10 @@ input; every error is one line naming the problem.
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 
+from corridor_env.cli import ArgumentParser, add_version
 from hardware.drives.bus import INTERFACES, open_network
 from hardware.drives.cia402 import OD, Command, error_meaning, state_of
 from hardware.drives.config import DrivesConfig, DriveSpec
@@ -23,10 +23,11 @@ from hardware.drives.pair import DriveFault, DrivePair
 __all__ = ["build_parser", "main"]
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser() -> ArgumentParser:
     """The command line."""
-    p = argparse.ArgumentParser(prog="python -m hardware.drives",
-                                description="The robot's CiA 402 wheel drives over CANopen.")
+    p = ArgumentParser(prog="python -m hardware.drives",
+                       description="The robot's CiA 402 wheel drives over CANopen.")
+    add_version(p)
     sub = p.add_subparsers(dest="command", required=True)
     for name, text in (("info", "identity, state, errors and encoders of both drives"),
                        ("spin", "enable both drives and turn the wheels for a while"),
