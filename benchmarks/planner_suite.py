@@ -132,7 +132,7 @@ def planner_task(config: dict[str, Any], root: str) -> dict[str, Any]:
         to_end = shortest_path_length(free, res.start[:2], end, margin) if res.success else None
         hx, hy = 0.5 * rc.length, 0.5 * rc.width
         cause = _cause(res, u.world, np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]]))
-        movers = [list(m.body.position) for m in u.world.movers]
+        movers = np.asarray(u.world.mover_centers).tolist()
         obstacles = [np.asarray(o.exterior.coords).tolist() for o in layout.obstacles]
     finally:
         env.close()
