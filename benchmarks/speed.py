@@ -187,8 +187,13 @@ def _env_rows(reps: int, numpy20: float) -> list[dict[str, Any]]:
 
 
 def _vector_rows(steps: int, numpy20: float) -> list[dict[str, Any]]:
+    """Robot-steps per second of the vector env from the median step (as every figure
+    here), and in the note the whole run's mean over every step (autoresets and the steps
+    that draw ahead included) in wall-clock and in the thread's CPU time, which a busy
+    machine's scheduler does not inflate."""
     rows = []
     base = math.nan
+    means = []
     for n in VECTOR_SIZES:
         venv = CorridorVectorEnv(n, scenario="straight")
         venv.reset(seed=0)
@@ -196,11 +201,14 @@ def _vector_rows(steps: int, numpy20: float) -> list[dict[str, Any]]:
         for a in actions[:5]:
             venv.step(a)
         per = np.empty(steps)
+        cpu = 0.0
         for k, a in enumerate(actions[5:]):
-            t0 = time.perf_counter()
+            c0, t0 = time.thread_time(), time.perf_counter()
             venv.step(a)
             per[k] = time.perf_counter() - t0
+            cpu += time.thread_time() - c0
         rate = n / float(np.median(per))
+        means.append(f"{n}: {n * steps / float(per.sum()):,.0f} wall, {n * steps / cpu:,.0f} CPU")
         per_scan = rate * numpy20 * 1e-6
         if n == VECTOR_SIZES[0]:
             base = rate
@@ -212,6 +220,8 @@ def _vector_rows(steps: int, numpy20: float) -> list[dict[str, Any]]:
         rows.append(_row(f"vector env, {n} robots (autoresets included)", rate,
                          n / float(np.percentile(per, 99)), numpy20, target,
                          unit="robot-steps/s", meets=meets))
+    rows[-1]["note"] = ("vector env mean robot-steps/s over all steps (autoresets included): "
+                        + "; ".join(means))
     return rows
 
 

@@ -12,7 +12,8 @@ whatever N is: on reset the layout (`Scenario.sample`, redrawn until the robot's
 clear of the walls), the wheel errors, each simulated laser's offsets; on each step one
 call of standard normals (two for wheel slip, then each laser's beam noise) and one of
 uniforms (each laser's mixed pixels, weak echoes, dazzle); then the other lasers'
-``measure``. Every stage computes robot k's numbers element by element from robot k's
+``measure``. These are the draws, in the order, of the env before the core (the
+platform tests' recorded episodes check it). Every stage computes robot k's numbers element by element from robot k's
 inputs (numba kernels over the robots), so robot k of N is the same, bit for bit, as a
 robot alone with the same generator (tested). Worlds may share their static grid (same
 scenario, no random obstacles); people, layouts and generators are never shared.
@@ -37,11 +38,14 @@ from corridor_env.raycast import SegmentGrid, cast_rays
 from corridor_env.scenarios import Layout, Scenario
 from corridor_env.world import World
 
-__all__ = ["Core", "POSITION_BOUND", "START_TRIES"]
+__all__ = ["Core", "POSITION_BOUND", "START_TRIES", "BLOCK"]
 
 POSITION_BOUND = 1000.0
 """[m] bound of the odometry and goal observations (values are clipped to it)."""
 START_TRIES = 100
+BLOCK = 64
+"""Robots per block: `Core.draw`, `Core.step` and `Core.observe` work on one block of
+robots ``lo:lo + BLOCK`` at a time, so its random numbers and scans stay in cache."""
 _NO_BOXES = (np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0))
 
 
@@ -94,14 +98,18 @@ class Core:
             self._uniform_at[j] = slice(uoffset, uoffset + las.n_uniforms)
             offset += las.n_normals
             uoffset += las.n_uniforms
-        self.normals = np.zeros((n, offset))
-        self.uniforms = np.zeros((n, uoffset))
+        # one block of robots at a time: drawn, moved and observed while its numbers are hot
+        self.block = min(n, BLOCK)
+        self.normals = np.zeros((self.block, offset))
+        self.uniforms = np.zeros((self.block, uoffset))
         self.readings: list[NDArray[np.float64]] = [np.zeros((n, las.geometry.n_beams))
                                                     for las in lasers]
         self._other_scans: dict[tuple[int, int], Scan] = {}
         self._grids: dict[int, tuple[Scenario, SegmentGrid]] = {}
         self._groups: list[tuple[SegmentGrid, NDArray[np.int64]]] | None = None
         self._people: set[int] = set()  # robots whose world has people
+        self._no_people: dict[int, tuple[NDArray[Any], ...]] = {}  # no moving segments
+        self._scratch: dict[tuple[int, int], tuple[NDArray[Any], ...]] = {}  # cast buffers
 
     # -- episodes ----------------------------------------------------------------------
     def _layout(self, k: int, scenario: Scenario, start: Pose2D | None, goal: Any
@@ -172,45 +180,46 @@ class Core:
         return self._groups
 
     # -- stepping ----------------------------------------------------------------------
-    def draw(self, stepping: NDArray[np.int64], resetting: NDArray[np.int64]) -> None:
-        """Each robot's random numbers of this step from its own generator: the robots
-        ``stepping`` draw wheel slip and their lasers' numbers, those just reset
-        (``resetting``) only their lasers' numbers."""
+    def draw(self, stepping: Any, resetting: Any, lo: int = 0) -> None:
+        """Each robot's random numbers of this step from its own generator, for the block of
+        robots from ``lo``: the robots ``stepping`` draw wheel slip and their lasers'
+        numbers, those just reset (``resetting``) only their lasers' numbers."""
         normals, uniforms, rngs = self.normals, self.uniforms, self.rngs
         slip = self._slip
         width, uwidth = normals.shape[1], uniforms.shape[1]
-        for k in stepping.tolist():
+        for k in stepping:
             rng = rngs[k]
             if width:
-                rng.standard_normal(out=normals[k])
+                rng.standard_normal(out=normals[k - lo])
             if uwidth:
-                rng.random(out=uniforms[k])
-        for k in resetting.tolist():
+                rng.random(out=uniforms[k - lo])
+        for k in resetting:
             rng = rngs[k]
             if width > slip:
-                rng.standard_normal(out=normals[k, slip:])
+                rng.standard_normal(out=normals[k - lo, slip:])
             if uwidth:
-                rng.random(out=uniforms[k])
+                rng.random(out=uniforms[k - lo])
 
-    def step(self, actions: NDArray[np.float64], rows: NDArray[np.int64]) -> None:
-        """Move robots ``rows`` for one control step with wheel commands ``actions``
-        (len(rows), 2) [m/s] (clipped to the motor limit, then the acceleration limit), and
-        count their odometry. Their draws come first (`draw`)."""
+    def step(self, actions: NDArray[np.float64], rows: NDArray[np.int64], lo: int = 0) -> None:
+        """Move robots ``rows`` (of the block from ``lo``) for one control step with wheel
+        commands ``actions`` (len(rows), 2) [m/s] (clipped to the motor limit, then the
+        acceleration limit), and count their odometry. Their draws come first (`draw`)."""
         c = self.robot_config
-        wheel_speeds(rows, actions, self.wheels, self.scale, self.normals,
+        wheel_speeds(rows, actions, self.wheels, self.scale, self.normals, lo,
                      self.odometry_config.slip, c.max_wheel_speed, c.max_wheel_accel * self.dt,
                      self.track, self._v, self._w)
         people = [k for k in rows.tolist() if k in self._people] if self._people else []
         before = {k: self.worlds[k].mover_centers.copy() for k in people}
         for k in people:
             self.worlds[k].advance_movers(self.dt)
-        for grid, group in self._grid_groups():
-            mine = group if rows.size == self.n else np.intersect1d(group, rows)
+        groups = self._grid_groups()
+        for grid, group in groups:
+            mine = rows if len(groups) == 1 else np.intersect1d(group, rows, assume_unique=True)
             if not mine.size:
                 continue
-            boxes, lo, hi = self._boxes(mine, before)
+            boxes, m_lo, m_hi = self._boxes(mine, before)
             drive(mine, self.x, self.y, self.angle, self._v, self._w, self.dt, c.substeps,
-                  0.5 * c.length, 0.5 * c.width, grid, *boxes, lo, hi, self.velocity,
+                  0.5 * c.length, 0.5 * c.width, grid, *boxes, m_lo, m_hi, self.velocity,
                   self.collided)
         self.odometry.advance(self.wheels, self.dt, rows)
         self.time[rows] += self.dt
@@ -238,91 +247,119 @@ class Core:
         return (np.concatenate(frm), np.concatenate(to), np.concatenate(half)), lo, hi
 
     # -- sensing -----------------------------------------------------------------------
-    def observe(self) -> tuple[dict[str, NDArray[Any]], dict[str, Any], NDArray[np.float64]]:
-        """Everyone's observation and info arrays after a step or reset, and the distances
-        to the goal before it (for the reward)."""
+    def outputs(self) -> tuple[dict[str, NDArray[Any]], dict[str, Any], NDArray[np.float64]]:
+        """Fresh observation, info and reward arrays for every robot, for `observe`."""
         n = self.n
-        odo = self.odometry
-        pose = np.empty((n, 3))
-        odom_pose = np.empty((n, 3))
-        odom_obs = np.empty((n, 3), dtype=np.float32)
-        distance = np.empty(n)
-        reached = np.empty(n, dtype=bool)
-        _state(self.x, self.y, self.angle, self.goal, odo.x, odo.y, odo.theta, POSITION_BOUND,
-               self.reward_config.goal_tolerance, pose, odom_pose, odom_obs, distance, reached)
-        obs = {}
-        for j, las in enumerate(self.lasers):
-            obs["scan" if j == 0 else f"scan_{j}"] = self._sense(j, las, pose)
-        obs["odometry"] = odom_obs
+        obs: dict[str, NDArray[Any]] = {
+            ("scan" if j == 0 else f"scan_{j}"): np.empty((n, las.geometry.n_beams), np.float32)
+            for j, las in enumerate(self.lasers)}
+        obs["odometry"] = np.empty((n, 3), dtype=np.float32)
         obs["goal"] = self.goal_odom.copy()
-        previous = self.distance
-        self.distance = distance
         info = {
-            "pose": pose,
-            "odom_pose": odom_pose,
+            "pose": np.empty((n, 3)),
+            "odom_pose": np.empty((n, 3)),
             "start_pose": self.start.copy(),
-            "collision": self.collided.copy(),
-            "goal_reached": reached,
-            "distance_to_goal": distance.copy(),
-            "sim_time": self.time.copy(),
+            "collision": np.empty(n, dtype=bool),
+            "goal_reached": np.empty(n, dtype=bool),
+            "distance_to_goal": np.empty(n),
+            "sim_time": np.empty(n),
             "certified": self.certified.copy(),
             "redraws": self.redraws.copy(),
         }
-        return obs, info, previous
+        self.readings = [np.empty((n, las.geometry.n_beams)) for las in self.lasers]
+        return obs, info, np.empty(n)
 
-    def _sense(self, j: int, las: LaserSource, pose: NDArray[np.float64]) -> NDArray[np.float32]:
-        """Laser ``j``'s scans of every robot at true poses ``pose`` (n, 3): the readings
-        (REP-117 ranges [m]) go to ``readings[j]``, the bounded observations are returned."""
-        if isinstance(las, SimulatedLMS200):
-            r, obs = self._simulated(j, las, pose)
-        else:
-            r = np.empty((self.n, las.geometry.n_beams))
-            obs = np.empty((self.n, las.geometry.n_beams), dtype=np.float32)
-            for k in range(self.n):
-                scan = las.measure(self.worlds[k], Pose2D(*pose[k]), float(self.time[k]),
-                                   self.rngs[k])
-                self._other_scans[(j, k)] = scan
-                r[k] = scan.ranges
-                obs[k] = scan.to_observation()
-        self.readings[j] = r
-        return obs
+    def observe(self, out: tuple[dict[str, NDArray[Any]], dict[str, Any], NDArray[np.float64]],
+                lo: int = 0, hi: int | None = None) -> None:
+        """Observe the block of robots ``lo:hi`` (at most `block`) after their step or reset
+        into rows ``lo:hi`` of the `outputs` ``out``: observations, info and the reward of the
+        step (see `CorridorEnv`; meaningless for robots just reset). The readings go to
+        ``readings``."""
+        hi = self.n if hi is None else hi
+        obs, info, reward = out
+        odo = self.odometry
+        rc = self.reward_config
+        span = slice(lo, hi)
+        whole = lo == 0 and hi == self.n  # the single env and small batches: no slicing
 
-    def _simulated(self, j: int, las: SimulatedLMS200, pose: NDArray[np.float64]
-                   ) -> tuple[NDArray[np.float64], NDArray[np.float32]]:
-        n, b = self.n, las.n_beams
+        def part(a: NDArray[Any]) -> NDArray[Any]:
+            return a if whole else a[span]
+
+        pose = part(info["pose"])
+        distance = part(info["distance_to_goal"])
+        _state(part(self.x), part(self.y), part(self.angle), part(self.goal), part(odo.x),
+               part(odo.y), part(odo.theta), POSITION_BOUND, rc.goal_tolerance,
+               part(self.distance), part(self.collided), rc.progress_weight, rc.time_cost,
+               rc.collision_penalty, pose, part(info["odom_pose"]), part(obs["odometry"]),
+               distance, part(info["goal_reached"]), part(reward))
+        part(self.distance)[:] = distance
+        for j, las in enumerate(self.lasers):
+            scan_obs = part(obs["scan" if j == 0 else f"scan_{j}"])
+            if isinstance(las, SimulatedLMS200):
+                self._simulated(j, las, pose, lo, hi, scan_obs)
+            else:
+                for k in range(lo, hi):
+                    scan = las.measure(self.worlds[k], Pose2D(*pose[k - lo]),
+                                       float(self.time[k]), self.rngs[k])
+                    self._other_scans[(j, k)] = scan
+                    self.readings[j][k] = scan.ranges
+                    scan_obs[k - lo] = scan.to_observation()
+        part(info["collision"])[:] = part(self.collided)
+        part(info["sim_time"])[:] = part(self.time)
+
+    def _simulated(self, j: int, las: SimulatedLMS200, pose: NDArray[np.float64], lo: int,
+                   hi: int, scan_obs: NDArray[np.float32]) -> None:
+        n, b = hi - lo, las.n_beams
         per_beam = las.config.motion_distortion
-        px, py, pc, ps, heading = las.sensor_poses(pose, self.velocity)
-        ranges = np.empty((n, b))
-        index = np.empty((n, b), dtype=np.int64)
-        for grid, rows in self._grid_groups():
-            everyone = rows.size == n
-            moving, lo, hi = self._moving_segments(rows)
-            if everyone:
+        scratch = self._scratch.get((j, n))
+        if scratch is None:  # buffers for blocks of n robots, reused step after step
+            times = b if per_beam else 1
+            scratch = self._scratch[(j, n)] = (*(np.empty(n * times) for _ in range(4)),
+                                               np.empty((n, times)), np.empty((n, b)),
+                                               np.empty((n, b), dtype=np.int64))
+        px, py, pc, ps, heading, ranges, index = scratch
+        las.sensor_poses(pose, self.velocity if n == self.n else self.velocity[lo:hi],
+                         scratch[:5])
+        groups = self._grid_groups()
+        for grid, group in groups:
+            if len(groups) == 1 and group.size == n:  # everyone shares the walls
+                rows = group
+            else:
+                rows = group[np.searchsorted(group, lo):np.searchsorted(group, hi)]
+            if not rows.size:
+                continue
+            moving, m_lo, m_hi = self._moving_segments(rows)
+            if rows.size == n:
                 args = (px, py, pc, ps)
             else:
-                sel = (rows[:, None] * b + np.arange(b)).ravel() if per_beam else rows
+                local = rows - lo
+                sel = (local[:, None] * b + np.arange(b)).ravel() if per_beam else local
                 args = (px[sel], py[sel], pc[sel], ps[sel])
-            r = ranges if everyone else np.empty((rows.size, b))
-            i = index if everyone else np.empty((rows.size, b), dtype=np.int64)
+            r = ranges if rows.size == n else np.empty((rows.size, b))
+            i = index if rows.size == n else np.empty((rows.size, b), dtype=np.int64)
             cast_rays(*args, las.beam_cos, las.beam_sin, per_beam, las.cast_range, grid, moving,
-                      lo, hi, r.reshape(-1), i.reshape(-1), las.sweep)
-            if not everyone:
-                ranges[rows], index[rows] = r, i
+                      m_lo, m_hi, r.reshape(-1), i.reshape(-1), las.sweep,
+                      int((m_hi - m_lo).max()) if self._people else 0)
+            if rows.size != n:
+                ranges[rows - lo], index[rows - lo] = r, i
         worlds = self.worlds
 
         def directions(idx: NDArray[np.int64]) -> NDArray[np.float64]:
-            return np.stack([worlds[k].segment_direction(idx[k]) for k in range(n)])
+            return np.stack([worlds[lo + k].segment_direction(idx[k]) for k in range(n)])
 
-        return las.readings(ranges, index, heading, directions, self.normals,
-                            self.uniforms[:, self._uniform_at[j]], self.bias[j],
-                            self._normal_at[j])
+        las.readings(ranges, index, heading, directions, self.normals[:n],
+                     self.uniforms[:n, self._uniform_at[j]], self.bias[j][lo:hi],
+                     self._normal_at[j], out=(self.readings[j][lo:hi], scan_obs))
 
     def _moving_segments(self, rows: NDArray[np.int64]
                          ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
         """The people's edges of robots ``rows`` (point-direction form) and each one's range."""
         if not self._people:
-            zeros = np.zeros(rows.size, dtype=np.int64)
-            return np.zeros((0, 4)), zeros, zeros
+            none = self._no_people.get(rows.size)
+            if none is None:
+                zeros = np.zeros(rows.size, dtype=np.int64)
+                none = self._no_people[rows.size] = (np.zeros((0, 4)), zeros, zeros)
+            return none
         parts = [self.worlds[k].moving_pd for k in rows.tolist()]
         counts = np.array([p.shape[0] for p in parts], dtype=np.int64)
         hi = np.cumsum(counts)
@@ -340,24 +377,20 @@ class Core:
 
     def pose(self, k: int) -> Pose2D:
         """Robot ``k``'s true pose (world frame)."""
-        a = self.angle[k]
-        return Pose2D(self.x[k], self.y[k], a if -math.pi < a <= math.pi else wrap(a))
-
-    def reward(self, previous: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Each robot's reward for its latest step (see `CorridorEnv`)."""
-        rc = self.reward_config
-        reward = rc.progress_weight * (previous - self.distance) - rc.time_cost
-        return reward - rc.collision_penalty * self.collided
+        a = float(self.angle[k])
+        return Pose2D.checked(float(self.x[k]), float(self.y[k]),
+                              a if -math.pi < a <= math.pi else wrap(a))
 
     def __repr__(self) -> str:
         return f"Core(n={self.n}, lasers={len(self.lasers)})"
 
 
 @njit(cache=True, error_model="numpy")
-def _state(x, y, angle, goal, ox, oy, otheta, bound, tolerance, pose, odom_pose, odom_obs,
-           distance, reached):
+def _state(x, y, angle, goal, ox, oy, otheta, bound, tolerance, previous, collided, progress,
+           time_cost, penalty, pose, odom_pose, odom_obs, distance, reached, reward):
     """The robots' true poses (headings wrapped), odometry poses and observations (positions
-    clipped to +/- ``bound``), distances to the goal and whether it is reached."""
+    clipped to +/- ``bound``), distances to the goal, whether it is reached, and the reward
+    ``progress * (previous - distance) - time_cost - penalty * collided``."""
     for k in range(x.shape[0]):
         a = angle[k]
         pose[k, 0] = x[k]
@@ -372,3 +405,4 @@ def _state(x, y, angle, goal, ox, oy, otheta, bound, tolerance, pose, odom_pose,
         d = math.hypot(goal[k, 0] - x[k], goal[k, 1] - y[k])
         distance[k] = d
         reached[k] = d <= tolerance
+        reward[k] = progress * (previous[k] - d) - time_cost - (penalty if collided[k] else 0.0)

@@ -25,7 +25,6 @@ __all__ = ["CorridorEnv", "RewardConfig", "RESET_OPTIONS", "POSITION_BOUND", "ST
            "single_spaces", "make_lasers", "check_dt", "reset_pose"]
 
 RESET_OPTIONS = ("scenario", "start", "goal")
-_NONE = np.zeros(0, dtype=np.int64)
 _FIRST = np.zeros(1, dtype=np.int64)
 
 
@@ -187,9 +186,10 @@ class CorridorEnv(gymnasium.Env):
         core = self.core
         core.rngs[0] = self.np_random
         core.reset_robot(0, self.scenario, start, options.get("goal"))
-        core.draw(_NONE, _FIRST)
-        obs, info, _ = core.observe()
-        obs, info = self._one(obs, info)
+        core.draw((), (0,))
+        out = core.outputs()
+        core.observe(out)
+        obs, info = self._one(out[0], out[1])
         if self.render_mode == "human":
             self.render()
         return obs, info
@@ -211,11 +211,12 @@ class CorridorEnv(gymnasium.Env):
         a = self._check_action(action)
         core = self.core
         core.rngs[0] = self.np_random
-        core.draw(_FIRST, _NONE)
+        core.draw((0,), ())
         core.step(a, _FIRST)
-        obs, info, previous = core.observe()
-        reward = float(core.reward(previous)[0])
-        obs, info = self._one(obs, info)
+        out = core.outputs()
+        core.observe(out)
+        reward = float(out[2][0])
+        obs, info = self._one(out[0], out[1])
         terminated = info["collision"] or info["goal_reached"]
         if self.render_mode == "human":
             self.render()
@@ -226,10 +227,9 @@ class CorridorEnv(gymnasium.Env):
         """Row 0 of the core's arrays as this env's observation and info."""
         core = self.core
         scans = tuple(core.scan(j, 0) for j in range(len(self.lasers)))
-        pose, odom = info["pose"][0], info["odom_pose"][0]
         return {key: value[0] for key, value in obs.items()}, {
-            "pose": Pose2D(pose[0], pose[1], pose[2]),
-            "odom_pose": Pose2D(odom[0], odom[1], odom[2]),
+            "pose": Pose2D.checked(*info["pose"][0].tolist()),
+            "odom_pose": Pose2D.checked(*info["odom_pose"][0].tolist()),
             "start_pose": core.layouts[0].start,
             "scan": scans[0],
             "scans": scans,

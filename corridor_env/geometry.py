@@ -116,6 +116,16 @@ class Pose2D:
         return np.array([self.x, self.y, self.theta])
 
     @classmethod
+    def checked(cls, x: float, y: float, theta: float) -> Pose2D:
+        """A pose from values already known finite, with ``theta`` in (-pi, pi] (the
+        simulation core's): the same pose as ``Pose2D(x, y, theta)``, without the checks."""
+        pose = object.__new__(cls)
+        object.__setattr__(pose, "x", x)
+        object.__setattr__(pose, "y", y)
+        object.__setattr__(pose, "theta", theta)
+        return pose
+
+    @classmethod
     def from_array(cls, values: ArrayLike) -> Pose2D:
         """Build from any length-3 sequence ``[x, y, theta]``."""
         a = np.asarray(values, dtype=np.float64)
@@ -292,6 +302,23 @@ class Scan:
             and abs(self.angle_min - other.angle_min) <= atol
             and abs(self.angle_increment - other.angle_increment) <= atol
         )
+
+    @classmethod
+    def checked(cls, ranges: NDArray[np.float64], angle_min: float, angle_increment: float,
+                range_min: float, range_max: float, stamp: float, time_increment: float,
+                scan_time: float) -> Scan:
+        """A scan from a fresh, private float64 ``ranges`` array (made read-only here) and
+        scalars already validated (a laser's own geometry): the same scan as the
+        constructor gives, without the copy and the checks."""
+        ranges.flags.writeable = False
+        scan = object.__new__(cls)
+        set_ = object.__setattr__
+        set_(scan, "ranges", ranges)
+        for name, value in zip(_SCAN_SCALARS, (angle_min, angle_increment, range_min, range_max,
+                                               stamp, time_increment, scan_time), strict=True):
+            set_(scan, name, value)
+        set_(scan, "intensities", None)
+        return scan
 
     def replace(self, **changes: object) -> Scan:
         """A copy with the given fields changed (validated again)."""

@@ -42,6 +42,10 @@ from corridor_env.raycast import uniform_beams
 __all__ = ["LMS200Config", "SimulatedLMS200", "REVOLUTION_S", "RANGE_MODES", "VARIANTS"]
 
 
+_NO_TIMES = np.zeros(1)
+_NO_TIMES.flags.writeable = False
+
+
 class SimulatedLMS200:
     """A simulated LMS 200 mounted on the robot (a `LaserSource`).
 
@@ -112,22 +116,21 @@ class SimulatedLMS200:
         """World pose of the scanner for robot pose ``pose``."""
         return pose.compose(self._mount)
 
-    def sensor_poses(self, pose: NDArray[np.float64], velocity: NDArray[np.float64]
+    def sensor_poses(self, pose: NDArray[np.float64], velocity: NDArray[np.float64],
+                     out: tuple[NDArray[np.float64], ...] | None = None
                      ) -> tuple[NDArray[np.float64], ...]:
         """Where the beams of n scans are cast from, for robot poses (n, 3) and world
         velocities (vx, vy, omega) (n, 3): (px, py, cos, sin, heading). Without motion
         distortion one sensor pose per scan, shape (n,); with it one per beam, shape
         (n * B,) (the robot moving on at its velocity while the mirror turns). ``heading``
-        [rad] has shape (n, 1) or (n, B)."""
-        n = pose.shape[0]
+        [rad] has shape (n, 1) or (n, B). ``out``: these five arrays to fill."""
         m = self._mount
-        per_beam = self.config.motion_distortion
-        times = self._times if per_beam else np.zeros(1)
-        size = n * times.shape[0]
-        px, py, pc, ps = (np.empty(size) for _ in range(4))
-        heading = np.empty((n, times.shape[0]))
-        _sensor_poses(pose, velocity, m.x, m.y, m.theta, times, px, py, pc, ps, heading)
-        return px, py, pc, ps, heading
+        times = self._times if self.config.motion_distortion else _NO_TIMES
+        if out is None:
+            size = pose.shape[0] * times.shape[0]
+            out = (*(np.empty(size) for _ in range(4)), np.empty((pose.shape[0], times.shape[0])))
+        _sensor_poses(pose, velocity, m.x, m.y, m.theta, times, *out)
+        return out
 
     def true_ranges(self, world, pose: Pose2D, velocity: tuple[float, float, float] | None = None
                     ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
@@ -146,6 +149,7 @@ class SimulatedLMS200:
     def readings(self, ranges: NDArray[np.float64], index: NDArray[np.int64],
                  heading: NDArray[np.float64], directions: Any, normals: NDArray[np.float64],
                  uniforms: NDArray[np.float64], bias: NDArray[np.float64], at: int = 0,
+                 out: tuple[NDArray[np.float64], NDArray[np.float32]] | None = None,
                  ) -> tuple[NDArray[np.float64], NDArray[np.float32]]:
         """Turn exact distances (n, B) into LMS readings: REP-117 ranges (float64) and the
         env's bounded observation (float32, invalid -> ``range_max``).
@@ -154,7 +158,8 @@ class SimulatedLMS200:
         or (n, B), ``directions(index)`` the unit directions (n, B, 2) of the hit segments
         (for the incidence of weak echoes); ``normals[:, at:at + n_normals]`` and
         ``uniforms`` (n, `n_uniforms`) the scans' random numbers; ``bias`` (n, B) the
-        systematic offsets [m]. ``ranges`` may be modified (mixed pixels).
+        systematic offsets [m]. ``ranges`` may be modified (mixed pixels). ``out``: the two
+        arrays to write (default fresh ones).
         """
         c = self.config
         b = self.n_beams
@@ -175,17 +180,17 @@ class SimulatedLMS200:
             u += b
         if c.dazzle_probability > 0.0:
             invalid |= uniforms[:, u:u + b] < c.dazzle_probability  # dazzle (1FFEh)
-        r = np.empty(ranges.shape)  # fresh: callers keep it
-        obs = np.empty(ranges.shape, dtype=np.float32)
+        r, obs = out if out is not None else (np.empty(ranges.shape),
+                                              np.empty(ranges.shape, dtype=np.float32))
         _quantize(ranges, bias, normals, at, c.sigma, c.range_step, c.range_max, invalid, r, obs)
         return r, obs
 
     def scan(self, ranges: NDArray[np.float64], stamp: float) -> Scan:
-        """A REP-117 `Scan` of this unit's geometry with readings ``ranges`` [m]."""
+        """A REP-117 `Scan` of this unit's geometry with readings ``ranges`` [m] (a fresh
+        float64 array of its own, which the scan keeps read-only)."""
         g = self._geometry
-        return Scan(ranges=ranges, angle_min=g.angle_min, angle_increment=g.angle_increment,
-                    range_min=g.range_min, range_max=g.range_max, stamp=stamp,
-                    time_increment=self.time_increment, scan_time=self.scan_time)
+        return Scan.checked(ranges, g.angle_min, g.angle_increment, g.range_min, g.range_max,
+                            stamp, self.time_increment, self.scan_time)
 
     def measure_with_observation(self, world, pose: Pose2D, stamp: float,
                                  rng: np.random.Generator,

@@ -121,17 +121,17 @@ def _drive(rows, x, y, angle, v, w, h, substeps, hl, hw, x0, y0, cell, nx, ny, c
 
 
 @njit(cache=True, error_model="numpy")
-def _wheel_speeds(rows, actions, wheels, scale, normals, slip, vmax, dv, track, v, w):
+def _wheel_speeds(rows, actions, wheels, scale, normals, lo, slip, vmax, dv, track, v, w):
     for j in range(rows.shape[0]):
         r = rows[j]
-        g0 = _ground(actions[j, 0], r, 0, wheels, scale, normals, slip, vmax, dv)
-        g1 = _ground(actions[j, 1], r, 1, wheels, scale, normals, slip, vmax, dv)
+        g0 = _ground(actions[j, 0], r, 0, wheels, scale, normals, lo, slip, vmax, dv)
+        g1 = _ground(actions[j, 1], r, 1, wheels, scale, normals, lo, slip, vmax, dv)
         v[r] = (g0 + g1) / 2.0
         w[r] = (g1 - g0) / track[r]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _ground(command, r, side, wheels, scale, normals, slip, vmax, dv):
+def _ground(command, r, side, wheels, scale, normals, lo, slip, vmax, dv):
     """Wheel ``side`` of robot r: the new nominal speed (stored) and its ground speed."""
     target = min(max(command, -vmax), vmax)  # the motor limit
     now = wheels[r, side]
@@ -139,22 +139,23 @@ def _ground(command, r, side, wheels, scale, normals, slip, vmax, dv):
     wheels[r, side] = speed
     g = speed * scale[r, side]
     if slip > 0.0:  # a wheel loses |N(0, slip)| of its motion, at most all of it
-        g = g * max(1.0 - abs(normals[r, side]) * slip, 0.0)
+        g = g * max(1.0 - abs(normals[r - lo, side]) * slip, 0.0)
     return g
 
 
 def wheel_speeds(rows: NDArray[np.int64], actions: NDArray[np.float64],
                  wheels: NDArray[np.float64], scale: NDArray[np.float64],
-                 normals: NDArray[np.float64], slip: float, max_speed: float, max_change: float,
-                 track: NDArray[np.float64], v: NDArray[np.float64], w: NDArray[np.float64]
-                 ) -> None:
+                 normals: NDArray[np.float64], lo: int, slip: float, max_speed: float,
+                 max_change: float, track: NDArray[np.float64], v: NDArray[np.float64],
+                 w: NDArray[np.float64]) -> None:
     """Wheel commands ``actions`` (len(rows), 2) [m/s] of robots ``rows``: clipped to
     ``max_speed``, then changed by at most ``max_change`` [m/s] from ``wheels`` (updated in
     place, the nominal speeds the encoders count); the true ground speeds (``scale`` =
-    true/nominal wheel diameters, slip from the standard normals ``normals[r, :2]`` when
-    ``slip`` > 0) give each robot's forward speed ``v[r]`` [m/s] and turn rate ``w[r]``
+    true/nominal wheel diameters, slip from the standard normals ``normals[r - lo, :2]``
+    when ``slip`` > 0) give each robot's forward speed ``v[r]`` [m/s] and turn rate ``w[r]``
     [rad/s] through its true track width ``track[r]`` [m]."""
-    _wheel_speeds(rows, actions, wheels, scale, normals, slip, max_speed, max_change, track, v, w)
+    _wheel_speeds(rows, actions, wheels, scale, normals, lo, slip, max_speed, max_change, track,
+                  v, w)
 
 
 def drive(rows: NDArray[np.int64], x: NDArray[np.float64], y: NDArray[np.float64],

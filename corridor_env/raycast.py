@@ -394,6 +394,7 @@ def cast_rays(
     out_range: NDArray[np.float64],
     out_index: NDArray[np.int64],
     sweep: tuple[float, float] | None = None,
+    max_moving: int | None = None,
 ) -> None:
     """The hot path, on preallocated contiguous arrays without checks.
 
@@ -405,11 +406,12 @@ def cast_rays(
     hit indices ``len(grid.segments) + j`` for its j-th). Results go to ``out_*[g * B + b]``.
     ``sweep`` = (a0, 1 / increment) of evenly spaced beams (`uniform_beams`): then scans
     from one pose each in a world of at most 0.75 segments per beam take the angular sweep
-    (same results), whatever G is; everything else walks the grid.
+    (same results), whatever G is; everything else walks the grid. ``max_moving``: the
+    most moving segments of a scan's world (default: counted from ``m_lo``, ``m_hi``).
     """
     n_beams = beam_c.shape[0]
     if sweep is not None and not per_beam and m_lo.shape[0]:
-        n_moving = int((m_hi - m_lo).max())
+        n_moving = int((m_hi - m_lo).max()) if max_moving is None else max_moving
         if grid.segments.shape[0] + n_moving <= _SWEEP_SEGMENTS_PER_BEAM * n_beams:
             _sweep(px, py, pc, ps, beam_c, beam_s, sweep[0], sweep[1], max_range,
                    grid.point_direction, moving, m_lo, m_hi, out_range, out_index)

@@ -37,7 +37,6 @@ from corridor_env.world import World
 
 __all__ = ["CorridorVectorEnv"]
 
-_NONE = np.zeros(0, dtype=np.int64)
 
 
 class CorridorVectorEnv(VectorEnv):
@@ -157,9 +156,12 @@ class CorridorVectorEnv(VectorEnv):
             core.reset_robot(k, core.scenarios[k] or self.scenario, pose, goal[k])
         self._steps[rows] = 0
         self._pending[rows] = False
-        core.draw(_NONE, rows)
-        obs, info, _ = core.observe()
-        return obs, self._info(info)
+        out = core.outputs()
+        for lo in range(0, n, core.block):
+            hi = min(lo + core.block, n)
+            core.draw((), [k for k in rows.tolist() if lo <= k < hi], lo)
+            core.observe(out, lo, hi)
+        return out[0], self._info(out[1])
 
     def _check_actions(self, actions: Any) -> np.ndarray:
         try:
@@ -179,17 +181,20 @@ class CorridorVectorEnv(VectorEnv):
             raise RuntimeError("call reset() before step()")
         a = self._check_actions(actions)
         restarting = np.flatnonzero(self._pending)
-        for k in restarting:  # NEXT_STEP autoreset: the generator continues
+        for k in restarting.tolist():  # NEXT_STEP autoreset: the generator continues
             core.reset_robot(k, core.scenarios[k], None, None)
-        if restarting.size:
-            rows = np.flatnonzero(~self._pending)
-            a = a[rows]
-        else:
-            rows = core.everyone
-        core.draw(rows, restarting)
-        core.step(a, rows)
-        obs, info, previous = core.observe()
-        reward = core.reward(previous)
+        moving = ~self._pending
+        out = core.outputs()
+        for lo in range(0, self.num_envs, core.block):  # block by block (`Core.block`)
+            hi = min(lo + core.block, self.num_envs)
+            block = moving[lo:hi]
+            rows = core.everyone[lo:hi] if block.all() else lo + np.flatnonzero(block)
+            core.draw(rows.tolist(), (lo + np.flatnonzero(~block)).tolist(), lo)
+            if rows.size:
+                core.step(a[rows], rows, lo)
+            core.observe(out, lo, hi)
+        obs, info, reward = out
+        rows = np.flatnonzero(moving)
         self._steps[rows] += 1
         terminated = info["collision"] | info["goal_reached"]
         if self.max_episode_steps is not None:

@@ -112,3 +112,20 @@ def test_sub_envs_are_independent_worlds(tmp_path):
     plain.reset(seed=0)
     grids = {id(w.grid) for w in plain.unwrapped.worlds}
     assert len(grids) == 1  # same walls: one shared static grid
+
+
+def test_reseeding_restarts_every_stream(tmp_path):
+    # nothing of the earlier episode's streams leaks into one reseeded meanwhile
+    path = tmp_path / "busy.toml"
+    path.write_text(BUSY)
+    used = gymnasium.make(corridor_env.ENV_ID, scenario=str(path), **EVERYTHING)
+    fresh = gymnasium.make(corridor_env.ENV_ID, scenario=str(path), **EVERYTHING)
+    used.reset(seed=1)
+    for _ in range(3):
+        used.step(np.array([0.3, 0.3], np.float32))
+    runs = [(env.reset(seed=5), env) for env in (used, fresh)]
+    np.testing.assert_array_equal(runs[0][0][0]["scan"], runs[1][0][0]["scan"])
+    for a in np.random.default_rng(0).uniform(0.0, 0.6, (20, 2)).astype(np.float32):
+        (o1, r1, *_), (o2, r2, *_) = used.step(a), fresh.step(a)
+        np.testing.assert_array_equal(o1["scan_1"], o2["scan_1"])
+        assert r1 == r2

@@ -63,7 +63,7 @@ def test_slip_only_loses_ground_speed():
     rows = np.arange(n)
     normals = np.random.default_rng(0).standard_normal((n, 2))
     wheels, v, w = np.zeros((n, 2)), np.zeros(n), np.zeros(n)
-    wheel_speeds(rows, np.ones((n, 2)), wheels, np.ones((n, 2)), normals, 0.05, 1.0, 10.0,
+    wheel_speeds(rows, np.ones((n, 2)), wheels, np.ones((n, 2)), normals, 0, 0.05, 1.0, 10.0,
                  np.ones(n), v, w)
     f = np.column_stack([v - w / 2, v + w / 2])  # the ground speed of each wheel at 1 m/s
     assert np.all((f >= 0) & (f <= 1)) and f.mean() == pytest.approx(1 - 0.05 * math.sqrt(2 / math.pi), abs=0.005)
