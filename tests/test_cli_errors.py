@@ -14,6 +14,7 @@ from benchmarks.__main__ import main as benchmarks_main
 from corridor_env.cli import version_text
 from corridor_env.loop_cli import main as loop_main
 from hardware.lms200.__main__ import main as lms200_main
+from hardware.logs import main as logs_main
 
 DATA = Path(__file__).parent / "data"
 RELATIONS = DATA / "intel_excerpt.relations"
@@ -22,6 +23,7 @@ CLIS = {
     "benchmarks": benchmarks_main,
     "corridor_env.loop": loop_main,
     "hardware.lms200": lms200_main,
+    "hardware.logs": logs_main,
 }
 
 
@@ -142,6 +144,15 @@ def test_lms200_user_errors(tmp_path, capsys):
     ]
     for argv, words in cases:
         assert_one_line_error(capsys, exit_status(lms200_main, argv), *words)
+
+
+def test_logs_user_errors(tmp_path, capsys, empty_log, corrupt_log):
+    out = str(tmp_path / "out.bag")
+    for argv, words in ((["convert", str(tmp_path / "missing.clf"), out], ("missing.clf",)),
+                        (["convert", str(empty_log), out], (str(empty_log),)),
+                        (["convert", str(corrupt_log), out], ("line 2",))):
+        assert_one_line_error(capsys, exit_status(logs_main, argv), *words)
+    assert not (tmp_path / "out.bag").exists()
 
 
 def test_entry_points_print_one_line_and_no_traceback(tmp_path):

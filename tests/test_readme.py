@@ -90,17 +90,30 @@ def _subparser(parser: argparse.ArgumentParser, name: str) -> argparse.ArgumentP
     return None
 
 
+def _options_from_help(module: str, sub: str | None) -> set[str]:
+    """The options ``python -m module [sub] --help`` lists (a command line without
+    ``build_parser``)."""
+    argv = [sys.executable, "-m", module, *([sub] if sub else []), "--help"]
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, f"{' '.join(argv[1:])}: {done.stderr[-500:]}"
+    return set(re.findall(r"(--[\w-]+)", done.stdout))
+
+
 @pytest.mark.parametrize("line", COMMANDS)
 def test_command_line_takes_its_options(line):
     tokens = shlex.split(line.split(" #")[0].replace("[", " ").replace("]", " "))
     assert tokens[:2] == ["python", "-m"], line
     module, rest = tokens[2], tokens[3:]
-    parser = _parser(module)
-    if rest and not rest[0].startswith("-"):
-        sub = _subparser(parser, rest[0])
-        assert sub is not None, f"{line}: no subcommand {rest[0]!r} in python -m {module}"
-        parser, rest = sub, rest[1:]
-    known = {opt for action in parser._actions for opt in action.option_strings}
+    sub = rest[0] if rest and not rest[0].startswith("-") else None
+    try:
+        parser = _parser(module)
+    except AttributeError:  # no build_parser(): ask the command itself
+        known = _options_from_help(module, sub)
+    else:
+        if sub is not None:
+            parser = _subparser(parser, sub)
+            assert parser is not None, f"{line}: no subcommand {sub!r} in python -m {module}"
+        known = {opt for action in parser._actions for opt in action.option_strings}
     used = {t.split("=")[0] for t in rest if t.startswith("--")}
     assert used <= known, f"{line}: python -m {module} does not take {sorted(used - known)}"
 
