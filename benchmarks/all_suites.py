@@ -1,6 +1,6 @@
 """Every suite in turn: localizers, real, planners, speed and thesis, each into
 ``OUT/<suite>`` with the common options passed on (``--quick``, ``--jobs``, ``--backend``,
-``--address``). With ``--check DIR`` each suite checks ``DIR/<suite>`` (suites with no
+``--address``; ``--quick`` runs the localizers in replay only, see `QUICK_EXTRA`). With ``--check DIR`` each suite checks ``DIR/<suite>`` (suites with no
 records there are skipped). A suite that fails is reported and the others still run; the
 exit status is the worst one.
 """
@@ -20,6 +20,10 @@ __all__ = ["NOT_SUITES", "add_arguments", "run", "suite_argv", "suites"]
 NOT_SUITES = ("all", "demo")
 """Subcommands that are not suites of their own."""
 
+QUICK_EXTRA = {"localizers": ("--replay",)}
+"""What ``all --quick`` adds to a suite's own ``--quick`` to keep the whole under a minute
+on 2 cores: the localizers' closed loop is left to the planners suite (and ``demo``)."""
+
 
 def suites() -> dict[str, str]:
     """Suite name -> module, in the order of the command line's subcommands."""
@@ -38,7 +42,7 @@ def suite_argv(name: str, opts: CommonOptions) -> list[str] | None:
     if opts.address is not None:
         argv += ["--address", opts.address]
     if opts.quick:
-        argv.append("--quick")
+        argv += ["--quick", *QUICK_EXTRA.get(name, ())]
     if opts.check is not None:
         target = opts.check / name
         if not (target / "records").is_dir():

@@ -31,7 +31,7 @@ from benchmarks.localizer_suite import (
 )
 from benchmarks.metrics import distance_travelled
 from benchmarks.options import add_common_arguments, common_options
-from benchmarks.report import Column, format_table
+from benchmarks.report import Column, format_table, reference_clock
 from benchmarks.sweep import run_check, run_sweep
 from corridor_env import scenarios
 from corridor_env.cli import localizer_name, planner_name, scenario_spec
@@ -90,8 +90,9 @@ def run(args: argparse.Namespace) -> int:
     suite = default_suite(quick=True, modes=("replay",))
     print(f"1. localizers {', '.join(suite.localizers)} replayed on {', '.join(suite.scenarios)} "
           f"x {suite.seeds} seeds\n")
-    runs = run_suite(suite, opts)
-    print(write_report(runs, opts.out, suite.localizers))
+    with reference_clock() as clock:
+        runs = run_suite(suite, opts)
+    print(write_report(runs, opts.out, suite.localizers, clock))
     print(f"\n2. one closed-loop episode: {args.localizer} + {args.planner} on {args.scenario}\n")
     config = closed_loop_config(args.scenario, 0, args.localizer, args.planner, EPISODE_MAX_STEPS)
     (episode,) = run_sweep(closed_loop_task, [config], opts, desc="episode")

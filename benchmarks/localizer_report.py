@@ -14,7 +14,13 @@ from benchmarks import plots
 from benchmarks.localizer_specs import LASER_ONLY, base_name
 from benchmarks.metrics import distance_travelled, timing_stats
 from benchmarks.records import jsonable, write_json_atomic
-from benchmarks.report import Column, format_table, paired_comparisons, summarize
+from benchmarks.report import (
+    Column,
+    ReferenceClock,
+    format_table,
+    paired_comparisons,
+    summarize,
+)
 from benchmarks.trajectories import Trajectory
 from corridor_env import scenarios
 
@@ -74,8 +80,11 @@ TIMING_COLUMNS = [
     Column("localizer", "localizer"),
     Column("updates", "updates"),
     Column("median [ms]", "update_median_s", _number(1e3, 3)),
-    Column("target [ms]", "target_s", _number(1e3, 1)),
     Column("p99 [ms]", "update_p99_s", _number(1e3, 3)),
+    Column("median / ref", "ratio", _number(1.0, 2)),
+    Column("load-free median [ms]", "free_median_s", _number(1e3, 3)),
+    Column("target [ms]", "target_s", _number(1e3, 1)),
+    Column("load-free p99 [ms]", "free_p99_s", _number(1e3, 3)),
     Column("p99 target [ms]", "p99_target_s", _number(1e3, 1)),
     Column("meets", "meets"),
 ]
@@ -106,8 +115,17 @@ def update_target(entry: str) -> float | None:
     return UPDATE_TARGETS_S.get(base_name(entry))
 
 
-def timing_rows(runs: Sequence[Mapping[str, Any]], order: Sequence[str]) -> list[dict[str, Any]]:
-    """Update times pooled over every run of each localizer, beside the targets."""
+def timing_rows(runs: Sequence[Mapping[str, Any]], order: Sequence[str],
+                clock: ReferenceClock | None = None) -> list[dict[str, Any]]:
+    """Update times pooled over every run of each localizer, beside the targets.
+
+    With a `ReferenceClock` timed during the sweep, each median is also given as a ratio
+    to the reference's (both wall times under the same load), and the verdict compares
+    the load-free times (the median and p99 over the reference's load factors for them)
+    with the targets, so it does not flip with the machine's load; without one, the raw
+    times."""
+    factor = 1.0 if clock is None else clock.contention
+    factor_p99 = 1.0 if clock is None else clock.contention_p99
     rows = []
     for name in order:
         times = [np.asarray(r["timing"]["update_s"]) for r in runs
@@ -116,9 +134,13 @@ def timing_rows(runs: Sequence[Mapping[str, Any]], order: Sequence[str]) -> list
             continue
         stats = timing_stats(np.concatenate(times))
         target = update_target(name)
-        meets = stats["update_p99_s"] <= P99_TARGET_S and (
-            target is None or stats["update_median_s"] <= target)
+        free_median = stats["update_median_s"] / factor
+        free_p99 = stats["update_p99_s"] / factor_p99
+        meets = free_p99 <= P99_TARGET_S and (target is None or free_median <= target)
         rows.append({"localizer": name, "updates": int(sum(t.size for t in times)), **stats,
+                     "ratio": None if clock is None else stats["update_median_s"] / clock.wall_s,
+                     "free_median_s": None if clock is None else free_median,
+                     "free_p99_s": None if clock is None else free_p99,
                      "target_s": target, "p99_target_s": P99_TARGET_S,
                      "meets": "yes" if meets else "NO"})
     return rows
@@ -138,6 +160,13 @@ def _load_note() -> str:
     return (f"(wall-clock times measured inside the sweep workers, load average {load:.1f} on "
             f"{os.cpu_count()} CPUs: noisy on a busy machine; `python -m benchmarks speed` "
             f"measures them in isolation)")
+
+
+def _clock_note(clock: ReferenceClock) -> str:
+    return (f"({clock.note()}; load-free = wall time / the reference's load factor; "
+            f"records reused from an "
+            f"earlier run keep that run's times; `python -m benchmarks speed` measures in "
+            f"isolation)")
 
 
 def comparison_rows(runs: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
@@ -194,8 +223,10 @@ def _plots(runs: Sequence[Mapping[str, Any]], out: Path) -> list[Path]:
 
 
 def write_report(runs: Sequence[Mapping[str, Any]], out: str | Path,
-                 order: Sequence[str]) -> str:
-    """Write ``summary.json`` and the plots under ``out``; return the tables as text."""
+                 order: Sequence[str], clock: ReferenceClock | None = None) -> str:
+    """Write ``summary.json`` and the plots under ``out``; return the tables as text.
+    ``clock``: the `benchmarks.report.reference_clock` timed during the sweep (the timing
+    verdicts then come as ratios to it, free of the machine's load)."""
     out = Path(out)
     runs = list(runs)
     parts = []
@@ -213,10 +244,10 @@ def write_report(runs: Sequence[Mapping[str, Any]], out: str | Path,
         parts.append("closed-loop outcomes: " + ", ".join(f"{k} {v}" for k, v in outcomes.items())
                      + " (success: goal reached without collision; an episode stopped by "
                        "--max-steps counts as 'time limit')")
-    timing = timing_rows(runs, order)
+    timing = timing_rows(runs, order, clock)
     parts.append(format_table(timing, TIMING_COLUMNS,
                               title="update time, all updates pooled, beside design section 8")
-                 + f"\n{_load_note()}")
+                 + "\n" + (_load_note() if clock is None else _clock_note(clock)))
     comparisons = comparison_rows(runs)
     printed = [row for row in comparisons if row["metric"] == COMPARED[0]]
     parts.append(format_table(printed, COMPARISON_COLUMNS,
@@ -227,6 +258,11 @@ def write_report(runs: Sequence[Mapping[str, Any]], out: str | Path,
         "per_scenario": per_scenario,
         "overall": overall,
         "timing": timing,
+        "timing_reference": None if clock is None else {
+            "wall_s": clock.wall_s, "wall_p99_s": clock.wall_p99_s, "cpu_s": clock.cpu_s,
+            "cpu_p99_s": clock.cpu_p99_s, "factor": clock.contention,
+            "factor_p99": clock.contention_p99, "runs": clock.samples,
+            "load_average": clock.load, "cpus": clock.cpus},
         "closed_loop_outcomes": outcomes,
         "comparisons": comparisons,
         "records": [r["key"] for r in runs],

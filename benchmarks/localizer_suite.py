@@ -261,11 +261,13 @@ def suite_from_args(args: argparse.Namespace, quick: bool) -> SuiteConfig:
 
 def run(args: argparse.Namespace) -> int:
     from benchmarks.localizer_report import write_report
+    from benchmarks.report import reference_clock
 
     opts = common_options(args)
     if opts.check:
         return run_check(opts)
     suite = suite_from_args(args, opts.quick)
-    runs = run_suite(suite, opts)
-    print(write_report(runs, opts.out, suite.localizers))
+    with reference_clock() as clock:  # times a reference under the sweep's load
+        runs = run_suite(suite, opts)
+    print(write_report(runs, opts.out, suite.localizers, clock))
     return 0 if all(math.isfinite(r["result"]["ate_rmse_m"]) for r in runs) else 1

@@ -11,7 +11,11 @@ small samples; ``nan`` when every difference is zero or there are none).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Mapping, Sequence
+import os
+import threading
+import time
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from itertools import combinations
 from typing import Any
@@ -20,6 +24,9 @@ import numpy as np
 from scipy import stats
 
 __all__ = [
+    "ReferenceClock",
+    "reference_clock",
+    "reference_work",
     "Column",
     "format_table",
     "paired_comparisons",
@@ -139,3 +146,95 @@ def _wilcoxon_p(diff: np.ndarray) -> float | None:
     if diff.size == 0 or not np.any(diff != 0.0):
         return None
     return float(stats.wilcoxon(diff, zero_method="wilcox", alternative="two-sided").pvalue)
+
+
+# -- the in-run timing reference ------------------------------------------------------------
+
+
+def reference_work(beams: int = 181) -> float:
+    """A fixed numpy job about the size of one localizer update: a ``beams``-beam scan to
+    points and a total-least-squares line fit of every 10-beam window. Returns a checksum
+    (so nothing is optimized away)."""
+    angles = np.linspace(-math.pi / 2, math.pi / 2, beams)
+    ranges = 2.0 + 0.5 * np.cos(3.0 * angles)
+    pts = np.column_stack([ranges * np.cos(angles), ranges * np.sin(angles)])
+    total = 0.0
+    for start in range(0, beams - 10, 10):
+        window = pts[start:start + 10]
+        centred = window - window.mean(axis=0)
+        total += float(np.linalg.svd(centred, compute_uv=False)[-1])
+    return total
+
+
+@dataclass
+class ReferenceClock:
+    """`reference_work` timed run by run, in bursts, in a thread while a sweep runs, so it
+    meets the same load as the sweep's workers (which also run short jobs back to back).
+    ``wall_s`` / ``wall_p99_s``: the median and p99 of its wall times [s]; ``cpu_s`` /
+    ``cpu_p99_s``: of its thread's CPU times; the load factor of a statistic is its wall
+    over its CPU value (1 on an idle machine; the p99's grows first, when jobs get
+    preempted); ``load``: the 1-minute load average at the end, ``cpus``: the CPUs."""
+
+    wall_s: float = math.nan
+    wall_p99_s: float = math.nan
+    cpu_s: float = math.nan
+    cpu_p99_s: float = math.nan
+    samples: int = 0
+    load: float = math.nan
+    cpus: int = os.cpu_count() or 1
+
+    @property
+    def contention(self) -> float:
+        """How much longer the median job takes than its CPU time (>= 1)."""
+        return max(self.wall_s / self.cpu_s, 1.0) if self.samples else math.nan
+
+    @property
+    def contention_p99(self) -> float:
+        """The same for the p99 (>= 1)."""
+        return max(self.wall_p99_s / self.cpu_p99_s, 1.0) if self.samples else math.nan
+
+    def note(self) -> str:
+        """One line: the reference, its load factors and the load."""
+        return (f"in-run reference (numpy, one update's size): median {self.wall_s * 1e3:.3f} ms "
+                f"wall / {self.cpu_s * 1e3:.3f} ms CPU (x{self.contention:.2f}), p99 "
+                f"{self.wall_p99_s * 1e3:.3f} / {self.cpu_p99_s * 1e3:.3f} ms "
+                f"(x{self.contention_p99:.2f}), {self.samples} runs; load average "
+                f"{self.load:.1f} on {self.cpus} CPUs")
+
+
+REFERENCE_BATCH = 50
+"""`reference_work` runs per burst, back to back like a worker's updates."""
+
+
+@contextmanager
+def reference_clock(period_s: float = 0.5, min_bursts: int = 3) -> Iterator[ReferenceClock]:
+    """Time bursts of `REFERENCE_BATCH` `reference_work` runs every ``period_s`` [s] in a
+    background thread for the duration of the ``with`` block (at least ``min_bursts``;
+    some 5 % of one CPU), then fill the clock from the single runs' times."""
+    clock = ReferenceClock()
+    walls: list[float] = []
+    cpus: list[float] = []
+    stop = threading.Event()
+
+    def sample() -> None:
+        bursts = 0
+        while not stop.is_set() or bursts < min_bursts:
+            for _ in range(REFERENCE_BATCH):
+                w0, c0 = time.perf_counter(), time.thread_time()
+                reference_work()
+                cpus.append(time.thread_time() - c0)
+                walls.append(time.perf_counter() - w0)
+            bursts += 1
+            stop.wait(period_s)
+
+    thread = threading.Thread(target=sample, name="reference-clock", daemon=True)
+    thread.start()
+    try:
+        yield clock
+    finally:
+        stop.set()
+        thread.join()
+        clock.wall_s, clock.wall_p99_s = (float(v) for v in np.percentile(walls, [50, 99]))
+        clock.cpu_s, clock.cpu_p99_s = (float(v) for v in np.percentile(cpus, [50, 99]))
+        clock.samples = len(walls)
+        clock.load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
