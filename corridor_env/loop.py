@@ -13,7 +13,10 @@ knows where it starts; the goal is given relative to it), so the estimate, the g
 the map share the world frame.
 
 One mount convention: the localizer and the planner get the platform's first laser's
-mount as ``laser_mount`` and work in robot poses; scans stay in the sensor frame.
+mount as ``laser_mount`` and work in robot poses; scans stay in the sensor frame. A
+planner with a ``laser_mounts`` parameter gets every laser's mount and, each step, every
+laser's scan; one with a ``body`` parameter gets the platform's `Body` (the limits the
+controller applies).
 
 `run_episode` returns an `EpisodeResult` (`corridor_env.episode`: the per-step `Trace`,
 the scores and the JSON / CARMEN / TUM files); `corridor_env.episode_plots` draws it and
@@ -200,6 +203,11 @@ def _make_planner(cfg: LoopConfig, task: Task, platform: Platform, mount: Pose2D
                          "loop platforms (logs)")
     params = dict(cfg.planner_params)
     params.setdefault("laser_mount", mount)
+    fields = _param_fields(planners.registry.get(cfg.planner))
+    if "laser_mounts" in fields:  # a planner that takes every scanner's scan
+        params.setdefault("laser_mounts", platform.mounts)
+    if "body" in fields:  # a planner that chooses wheel speeds within the body's limits
+        params.setdefault("body", platform.body)
     params.setdefault("robot_radius", platform.body.radius)  # turns clear
     params.setdefault("goal_tolerance", task.goal_tolerance)
     if cfg.use_map:
@@ -207,6 +215,12 @@ def _make_planner(cfg: LoopConfig, task: Task, platform: Platform, mount: Pose2D
             raise ValueError(f"use_map: the {cfg.platform!r} platform has no map")
         params.setdefault("walls", task.walls)
     return planners.make(cfg.planner, **params)
+
+
+def _param_fields(cls: Any) -> set[str]:
+    """The parameter names of a planner or localizer class (empty if it has no dataclass)."""
+    params = getattr(cls, "Params", None)
+    return {f.name for f in dataclasses.fields(params)} if dataclasses.is_dataclass(params) else set()
 
 
 def _controller(cfg: LoopConfig, body: Body) -> Any:
@@ -223,6 +237,7 @@ def _run(cfg: LoopConfig, platform: Platform, localizer: Any,
     mount = platform.mounts[0]
     start, goal = task.start, task.goal
     planner = _make_planner(cfg, task, platform, mount)
+    all_scans = len(getattr(getattr(planner, "params", None), "laser_mounts", ())) > 1
     if localizer is None:
         localizer = _make_localizer(cfg, mount, platform)
     controller = _controller(cfg, platform.body)
@@ -264,7 +279,7 @@ def _run(cfg: LoopConfig, platform: Platform, localizer: Any,
             if planner is None:
                 cmd, velocity = None, (0.0, 0.0)
             else:
-                cmd = planner.plan(estimate, scan)
+                cmd = planner.plan(estimate, reading.scans if all_scans else scan)
                 velocity = cmd.velocity
                 if cmd.reached:
                     outcome, reached_at = "reached", reading.time

@@ -2,8 +2,9 @@
 
 ``planners.make(name, **params)`` builds a planner; ``planners.available()`` lists the
 names, including third-party classes from the entry-point group ``corridor_env.planners``.
-Built-ins: ``potential_field`` (the thesis's section 6) and ``wavefront`` (a navigation
-function on an occupancy grid, free of local minima). `Controller` turns a planner's
+Built-ins: ``potential_field`` (the thesis's section 6), ``wavefront`` (a navigation
+function on an occupancy grid, free of local minima) and ``dwa`` (the dynamic window
+approach on the wavefront's global path, tracking people from the scans). `Controller` turns a planner's
 `Command` into left/right wheel speeds.
 """
 
@@ -33,6 +34,7 @@ registry: Registry[Planner] = Registry(
     {
         "potential_field": "planners.potential_field:PotentialFieldPlanner",
         "wavefront": "planners.wavefront:WavefrontPlanner",
+        "dwa": "planners.dwa:DwaPlanner",
     },
 )
 

@@ -9,6 +9,10 @@ target is behind, so the robot turns in place), and the turn rate is
 ``heading_gain * alpha``. The pair is turned into differential-drive wheel speeds
 ``v -/+ omega * track_width / 2``, scaled down together to the wheel speed limit (which
 keeps the curvature) and then limited to the wheel acceleration limit per step.
+
+A command that carries its own ``wheels`` (a planner that chose the wheel speeds, such
+as the dynamic window) skips the tracking: the same two limits apply to those speeds, so
+the robot's limits live here and in the platform's `Body` they come from, nowhere else.
 """
 
 from __future__ import annotations
@@ -89,8 +93,11 @@ class Controller:
         if not isinstance(cmd, Command):
             raise ValueError(f"command needs a planners.Command, got {type(cmd).__name__}")
         p = self.params
-        v, omega = self.unicycle(pose, cmd)
-        left, right = v - 0.5 * omega * p.track_width, v + 0.5 * omega * p.track_width
+        if cmd.wheels is not None and not cmd.reached:
+            left, right = cmd.wheels
+        else:
+            v, omega = self.unicycle(pose, cmd)
+            left, right = v - 0.5 * omega * p.track_width, v + 0.5 * omega * p.track_width
         excess = max(abs(left), abs(right)) / p.max_wheel_speed
         if excess > 1.0:
             left, right = left / excess, right / excess

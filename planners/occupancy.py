@@ -49,8 +49,9 @@ def _moved_in(logodds, flagged_at, recent, row, col):
 
 
 @njit(cache=True)
-def _insert_rays(logodds, flagged_at, scan_index, memory, origin_x, origin_y, resolution, x, y, theta,
-                 ranges, cos_a, sin_a, range_min, range_max, max_range):
+def _insert_rays(logodds, flagged_at, streak, last_hit, stamp, scan_index, memory, origin_x,
+                 origin_y, resolution, x, y, theta, ranges, cos_a, sin_a, range_min, range_max,
+                 max_range):
     """One scan into the grid in three passes over the beams: flag the hit cells where
     something moved in (`_moved_in`), clear the cells the beams crossed (they are free
     now, whatever they held), then mark the hit cells occupied (a hit wins over a grazing
@@ -89,9 +90,14 @@ def _insert_rays(logodds, flagged_at, scan_index, memory, origin_x, origin_y, re
                         continue
                     last = row * nx + col
                     logodds[row, col] = max(_LOW, min(logodds[row, col] + _MISS, _MISS))
+                    if not hit or k * step < r - 2.0 * resolution:
+                        streak[row, col] = 0  # seen through, not just grazed near the end
             elif end_row[i] >= 0:
                 row, col = end_row[i], end_col[i]
                 logodds[row, col] = min(_HIGH, max(logodds[row, col], 0.0) + _HIT)
+                if last_hit[row, col] != stamp:  # once per step, however many beams
+                    last_hit[row, col] = stamp
+                    streak[row, col] += 1
 
 
 def as_segments(walls: ArrayLike, name: str = "walls") -> NDArray[np.float64]:
@@ -123,6 +129,9 @@ class OccupancyGrid:
         self.logodds = np.zeros(shape)
         self.static = np.zeros(shape, dtype=bool)
         self.flagged_at = np.full(shape, -(2**62), dtype=np.int64)  # scan that saw it move in
+        self.streak = np.zeros(shape, dtype=np.int64)  # steps hit since last seen through
+        self._last_hit = np.full(shape, -1, dtype=np.int64)  # step of the latest hit
+        self._steps = 0  # steps begun (the scans of one step share one)
         self.scans = 0  # scans inserted so far
         self.moving_memory = int(moving_memory)
 
@@ -155,12 +164,15 @@ class OccupancyGrid:
             self.static[rows[inside], cols[inside]] = True
 
     def insert_scan(self, scan: Scan, sensor: Pose2D, cos_a: NDArray, sin_a: NDArray,
-                    max_range: float = math.inf) -> None:
+                    max_range: float = math.inf, new_step: bool = True) -> None:
         """Update the grid with ``scan`` taken from world pose ``sensor``; ``cos_a``/``sin_a``
         are the cosines/sines of the scan's beam angles; returns beyond ``max_range`` [m]
-        only clear."""
-        self.scans += 1
-        _insert_rays(self.logodds, self.flagged_at, self.scans, self.moving_memory,
+        only clear. ``new_step``: this scan starts a new step of the memory (False for
+        the other scanners of the same step, so ``moving_memory`` counts steps)."""
+        self.scans += bool(new_step)
+        self._steps += bool(new_step)
+        _insert_rays(self.logodds, self.flagged_at, self.streak, self._last_hit, self._steps,
+                     self.scans, self.moving_memory,
                      self.origin[0], self.origin[1],
                      self.resolution, sensor.x, sensor.y, sensor.theta, scan.ranges, cos_a, sin_a,
                      scan.range_min, scan.range_max, float(max_range))
@@ -169,6 +181,7 @@ class OccupancyGrid:
         """Drop everything learnt from scans (the known walls stay)."""
         self.logodds[:] = 0.0
         self.flagged_at[:] = -(2**62)
+        self.streak[:] = 0
 
     def occupied(self) -> NDArray[np.bool_]:
         """Cells believed occupied (seen as hits more than as misses, or a known wall)."""
@@ -180,3 +193,33 @@ class OccupancyGrid:
         (in the ``window`` (rows, columns) of the grid)."""
         recent = self.flagged_at[window] > self.scans - self.moving_memory
         return (self.logodds[window] > 0.0) & recent
+
+    def settled_at(self, points: NDArray[np.float64], steps: int = 3) -> NDArray[np.bool_]:
+        """Whether each world point (M, 2) [m] lies on a known wall cell or on one hit in
+        at least ``steps`` steps since a beam last saw through it: something that has
+        stood there a while (a walking person's cells are hit a step or two, then seen
+        through or left behind). Points outside the grid are not settled."""
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        cols = np.floor((pts[:, 0] - self.origin[0]) / self.resolution).astype(np.int64)
+        rows = np.floor((pts[:, 1] - self.origin[1]) / self.resolution).astype(np.int64)
+        inside = (rows >= 0) & (rows < self.shape[0]) & (cols >= 0) & (cols < self.shape[1])
+        out = np.zeros(len(pts), dtype=bool)
+        r, c = rows[inside], cols[inside]
+        out[inside] = self.static[r, c] | (self.streak[r, c] >= steps)
+        return out
+
+    def static_cells(self, x: float, y: float, reach: float) -> NDArray[np.float64]:
+        """Centres (K, 2) [m] of the occupied, not moving cells within the square of half
+        side ``reach`` [m] around (x, y): what the grid remembers of the walls nearby."""
+        res, (ny, nx) = self.resolution, self.shape
+        row0 = max(0, math.floor((y - reach - self.origin[1]) / res))
+        col0 = max(0, math.floor((x - reach - self.origin[0]) / res))
+        row1 = min(ny, math.floor((y + reach - self.origin[1]) / res) + 1)
+        col1 = min(nx, math.floor((x + reach - self.origin[0]) / res) + 1)
+        if row1 <= row0 or col1 <= col0:
+            return np.zeros((0, 2))
+        window = (slice(row0, row1), slice(col0, col1))
+        keep = (self.static[window] | (self.logodds[window] > 0.0)) & ~self.moving(window)
+        rows, cols = np.nonzero(keep)
+        return np.column_stack([self.origin[0] + (cols + col0 + 0.5) * res,
+                                self.origin[1] + (rows + row0 + 0.5) * res])

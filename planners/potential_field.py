@@ -1,7 +1,8 @@
 """The thesis's potential field planner (section 6.1-6.3).
 
 Every step the field is rebuilt from the current scan, so moving obstacles are avoided:
-the goal attracts (conical, quadratic or combined potential), every laser return within
+the goal attracts (conical, quadratic or combined potential), every laser return (of
+every scanner the robot carries) within
 the radius of influence ``q_star`` repels, and the net force ``F = -grad U`` (eq. 6.3)
 is the step: its direction is the direction of motion and its magnitude the speed
 (capped at ``max_speed``). A local minimum (thesis 6.4) is detected and reported as
@@ -41,14 +42,21 @@ def net_force(q, goal, ranges, cos_a, sin_a, range_min, range_max, sensor_x, sen
     """``-grad U`` at ``q``: the attraction (index into `ATTRACTIONS`) plus the repulsion
     of the scan's returns seen from the sensor pose. One compiled call per step, so the
     step stays within its 20 us budget."""
+    points = world_points(ranges, cos_a, sin_a, range_min, range_max, sensor_x, sensor_y,
+                          sensor_theta)
+    return points_force(q, goal, points, attraction, zeta, d_star, eta, q_star, nearest, radius)
+
+
+@njit(cache=True)
+def points_force(q, goal, points, attraction, zeta, d_star, eta, q_star, nearest, radius):
+    """``-grad U`` at ``q`` from the attraction and the repulsion of obstacle ``points``
+    (M, 2) [m] (the returns of every scanner)."""
     if attraction == 0:
         grad = combined_gradient(q, goal, zeta, d_star)
     elif attraction == 1:
         grad = conical_gradient(q, goal, zeta)
     else:
         grad = quadratic_gradient(q, goal, zeta)
-    points = world_points(ranges, cos_a, sin_a, range_min, range_max, sensor_x, sensor_y,
-                          sensor_theta)
     grad += repulsive_gradient(q, points, eta, q_star, nearest, radius)
     return -grad
 
@@ -103,6 +111,7 @@ class PotentialFieldPlanner(Planner):
         super().__init__(**params)
         p = self.params
         self._project = ScanProjector()
+        self._projectors = [ScanProjector() for _ in p.laser_mounts]
         self._attraction = ATTRACTIONS.index(p.attraction)
         self._nearest = p.repulsion == "nearest"
         self._monitor = ProgressMonitor(p.progress_window, p.min_progress, p.max_reversals)
@@ -112,19 +121,28 @@ class PotentialFieldPlanner(Planner):
         self._monitor.reset()
         self._weak_steps = 0
 
-    def force(self, pose: Pose2D, scan: Scan) -> np.ndarray:
-        """The net force ``-grad U`` [m/s] at ``pose`` from the goal and the scan's returns."""
+    def force(self, pose: Pose2D, scan: Scan | tuple[Scan, ...]) -> np.ndarray:
+        """The net force ``-grad U`` [m/s] at ``pose`` from the goal and the returns of
+        the scan (or of one scan per mount of ``laser_mounts``)."""
         p = self.params
-        cos_a, sin_a = self._project.trig(scan)
-        sx, sy, st = self.sensor_xyt(pose)
-        return net_force(np.array((pose.x, pose.y)), self._goal, scan.ranges, cos_a, sin_a,
-                         scan.range_min, scan.range_max, sx, sy, st,
-                         self._attraction, p.zeta, p.d_star, p.eta, p.q_star, self._nearest,
-                         p.robot_radius)
+        q = np.array((pose.x, pose.y))
+        scans = (scan,) if isinstance(scan, Scan) else scan
+        if len(scans) == 1:
+            scan = scans[0]
+            cos_a, sin_a = self._project.trig(scan)
+            sx, sy, st = self.sensor_xyt(pose)
+            return net_force(q, self._goal, scan.ranges, cos_a, sin_a,
+                             scan.range_min, scan.range_max, sx, sy, st,
+                             self._attraction, p.zeta, p.d_star, p.eta, p.q_star, self._nearest,
+                             p.robot_radius)
+        points = np.vstack([self._projectors[k](s, self.sensor_pose(pose, k))
+                            for k, s in enumerate(scans)])
+        return points_force(q, self._goal, points, self._attraction, p.zeta, p.d_star, p.eta,
+                            p.q_star, self._nearest, p.robot_radius)
 
-    def _plan(self, pose: Pose2D, scan: Scan) -> Command:
+    def _plan(self, pose: Pose2D, scans: tuple[Scan, ...]) -> Command:
         p = self.params
-        fx, fy = (float(f) for f in self.force(pose, scan))
+        fx, fy = (float(f) for f in self.force(pose, scans))
         magnitude = math.hypot(fx, fy)
         scale = min(1.0, p.max_speed / magnitude) if magnitude > 0.0 else 0.0
         velocity = (fx * scale, fy * scale)

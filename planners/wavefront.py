@@ -85,7 +85,8 @@ def _pop_min(keys, heap, where, n):
 
 
 @njit(cache=True)
-def navigation_function(cost, blocked, goal_row, goal_col, stop_row=-1, stop_col=-1, slack=0.0):
+def navigation_function(cost, blocked, goal_row, goal_col, stop_row=-1, stop_col=-1, slack=0.0,
+                        weight=_TIE_BREAK):
     """Cost-to-go [cells] from every cell to the goal over 8-connected unblocked cells
     (no corner cutting); a step costs its length times the mean cost of its two cells.
     Unreachable cells are ``inf``.
@@ -104,7 +105,7 @@ def navigation_function(cost, blocked, goal_row, goal_col, stop_row=-1, stop_col
     flat_cost, flat_blocked = cost.ravel(), blocked.ravel()
     goal = goal_row * nx + goal_col
     dist[goal] = 0.0
-    keys[goal] = _octile(goal_row, goal_col, stop_row, stop_col)
+    keys[goal] = _octile(goal_row, goal_col, stop_row, stop_col, weight)
     heap[0], where[goal], n = goal, 0, 1
     stop = stop_row * nx + stop_col if stop_row >= 0 else -1
     bound = np.inf
@@ -129,7 +130,7 @@ def navigation_function(cost, blocked, goal_row, goal_col, stop_row=-1, stop_col
             nd = d + (math.sqrt(2.0) if diagonal else 1.0) * 0.5 * (flat_cost[index] + flat_cost[j])
             if nd < dist[j]:
                 dist[j] = nd
-                keys[j] = nd + _octile(r, c, stop_row, stop_col)
+                keys[j] = nd + _octile(r, c, stop_row, stop_col, weight)
                 if where[j] == -1:
                     heap[n], where[j] = j, n
                     n += 1
@@ -138,12 +139,13 @@ def navigation_function(cost, blocked, goal_row, goal_col, stop_row=-1, stop_col
 
 
 @njit(cache=True)
-def _octile(row, col, stop_row, stop_col):
-    """Octile distance [cells] to the stop cell; 0 without one (plain Dijkstra)."""
+def _octile(row, col, stop_row, stop_col, weight):
+    """Octile distance [cells] to the stop cell times ``weight``; 0 without one (plain
+    Dijkstra)."""
     if stop_row < 0:
         return 0.0
     dr, dc = abs(row - stop_row), abs(col - stop_col)
-    return _TIE_BREAK * (max(dr, dc) + (math.sqrt(2.0) - 1.0) * min(dr, dc))
+    return weight * (max(dr, dc) + (math.sqrt(2.0) - 1.0) * min(dr, dc))
 
 
 @njit(cache=True)
@@ -260,7 +262,10 @@ class WavefrontPlanner(Planner):
         super().__init__(**params)
         p = self.params
         self._walls = as_segments(p.walls)
-        self._project = ScanProjector()
+        self._projectors = [ScanProjector() for _ in p.laser_mounts]
+        self._inflation = p.robot_radius + p.safety_margin  # [m] impassable band of the grid
+        self._slack_m, self._weight = _SLACK_M, _TIE_BREAK  # the A*'s stop and heuristic
+        self._moving_layer = True  # people impassable and costly on the grid
         self._monitor = ProgressMonitor(p.progress_window, p.min_progress, p.max_reversals)
         self.grid: OccupancyGrid | None = None
         self._dist: np.ndarray | None = None
@@ -302,17 +307,20 @@ class WavefrontPlanner(Planner):
     def _replan(self, goal_cell: tuple[int, int], cell: tuple[int, int]) -> None:
         p, grid = self.params, self.grid
         free_distance = distance_transform_edt(~grid.occupied()) * grid.resolution
-        moving_distance = self._distance_to(
-            grid.moving(), max(p.moving_clearance, p.robot_radius + p.moving_margin))
-        self._free_distance = np.minimum(free_distance, moving_distance)
-        blocked = (free_distance <= p.robot_radius + p.safety_margin) | (
-            moving_distance <= p.robot_radius + p.moving_margin)
-        cost = (1.0 + p.clearance_weight * _band(free_distance, p.clearance)
-                + p.moving_weight * _band(moving_distance, p.moving_clearance))
+        blocked = free_distance <= self._inflation
+        cost = 1.0 + p.clearance_weight * _band(free_distance, p.clearance)
+        if self._moving_layer:
+            moving_distance = self._distance_to(
+                grid.moving(), max(p.moving_clearance, p.robot_radius + p.moving_margin))
+            self._free_distance = np.minimum(free_distance, moving_distance)
+            blocked |= moving_distance <= p.robot_radius + p.moving_margin
+            cost += p.moving_weight * _band(moving_distance, p.moving_clearance)
+        else:
+            self._free_distance = free_distance
         blocked[goal_cell] = False
-        slack = _SLACK_M / grid.resolution
+        slack = self._slack_m / grid.resolution
         self._dist = navigation_function(cost, blocked, goal_cell[0], goal_cell[1], cell[0],
-                                         cell[1], slack)
+                                         cell[1], slack, self._weight)
         self._since_plan = 0
 
     def _start_cell(self, cell: tuple[int, int]) -> tuple[int, int] | None:
@@ -349,35 +357,11 @@ class WavefrontPlanner(Planner):
         gap = np.hypot(ahead[:, None, 0] - points[None, :, 0], ahead[:, None, 1] - points[None, :, 1])
         return bool(gap.min() <= p.robot_radius - self.grid.resolution)
 
-    def _plan(self, pose: Pose2D, scan: Scan) -> Command:
+    def _plan(self, pose: Pose2D, scans: tuple[Scan, ...]) -> Command:
         p = self.params
-        if self.grid is None:
-            self.grid = self._make_grid(pose)
-        grid = self.grid
-        sensor = self.sensor_pose(pose)
-        points = self._project(scan, sensor)
-        if p.use_scans:
-            self._insert(scan, sensor)
-        cell, goal_cell = grid.cell(pose.x, pose.y), grid.cell(*self._goal)
-        if cell is None or goal_cell is None:
-            which = "robot" if cell is None else "goal"
-            return Command(stuck=True, reason=f"the {which} is outside the planning grid")
-        self._since_plan += 1
-        if self._needs_replan(cell, points):
-            self._replan(goal_cell, cell)
-        start = self._start_cell(cell)
-        if start is None and p.use_scans:
-            # The map may have closed the way through a wrong pose estimate: rebuild it from
-            # the current scan alone before giving up.
-            grid.forget_scans()
-            self._insert(scan, sensor)
-            self._replan(goal_cell, cell)
-            start = self._start_cell(cell)
-        if start is None:
-            return Command(stuck=True, reason="no path to the goal on the occupancy grid")
-        cells = descend(self._dist, start[0], start[1])
-        centers = np.column_stack(grid.center(cells[1:-1, 0], cells[1:-1, 1]))
-        self._path = np.vstack([centers.reshape(-1, 2), self._goal])
+        points, cell, reason = self._global_plan(pose, scans)
+        if reason:
+            return Command(stuck=True, reason=reason)
         path = [(pose.x, pose.y)] + [tuple(xy) for xy in self._path.tolist()]
         target = self._lookahead_point(path)
         dx, dy = target[0] - pose.x, target[1] - pose.y
@@ -388,6 +372,46 @@ class WavefrontPlanner(Planner):
         reason = self._monitor.update(distance, (dx / norm, dy / norm) if norm > 0 else (0, 0))
         return Command(velocity=velocity, target=target, path=tuple(path), stuck=bool(reason),
                        reason=reason)
+
+    def _before_insert(self, pose: Pose2D, points: np.ndarray) -> None:
+        """A hook: look at the scans' world points before they enter the grid."""
+
+    def _global_plan(self, pose: Pose2D, scans: tuple[Scan, ...]
+                     ) -> tuple[np.ndarray, tuple[int, int], str]:
+        """Insert the scans, replan when due and descend from the robot's cell into
+        ``self._path``. Returns the scans' world points (M, 2) [m], the robot's cell and
+        why there is no path (empty when there is one)."""
+        p = self.params
+        if self.grid is None:
+            self.grid = self._make_grid(pose)
+        grid = self.grid
+        sensors = [self.sensor_pose(pose, k) for k in range(len(scans))]
+        points = [self._projectors[k](s, sensors[k]) for k, s in enumerate(scans)]
+        points = points[0] if len(points) == 1 else np.vstack(points)
+        self._before_insert(pose, points)
+        if p.use_scans:
+            self._insert(scans, sensors)
+        cell, goal_cell = grid.cell(pose.x, pose.y), grid.cell(*self._goal)
+        if cell is None or goal_cell is None:
+            which = "robot" if cell is None else "goal"
+            return points, (0, 0), f"the {which} is outside the planning grid"
+        self._since_plan += 1
+        if self._needs_replan(cell, points):
+            self._replan(goal_cell, cell)
+        start = self._start_cell(cell)
+        if start is None and p.use_scans:
+            # The map may have closed the way through a wrong pose estimate: rebuild it from
+            # the current scans alone before giving up.
+            grid.forget_scans()
+            self._insert(scans, sensors)
+            self._replan(goal_cell, cell)
+            start = self._start_cell(cell)
+        if start is None:
+            return points, cell, "no path to the goal on the occupancy grid"
+        cells = descend(self._dist, start[0], start[1])
+        centers = np.column_stack(grid.center(cells[1:-1, 0], cells[1:-1, 1]))
+        self._path = np.vstack([centers.reshape(-1, 2), self._goal])
+        return points, cell, ""
 
     def _slow_down(self, cell: tuple[int, int]) -> float:
         """Speed factor: 1 in the open, down to ``min_speed_ratio`` at the impassable
@@ -416,9 +440,10 @@ class WavefrontPlanner(Planner):
         gap = float(along[ahead].min()) - p.robot_radius
         return min(1.0, max(0.0, (gap - p.stop_distance) / (p.slow_distance - p.stop_distance)))
 
-    def _insert(self, scan: Scan, sensor: Pose2D) -> None:
-        self.grid.insert_scan(scan, sensor, *self._project.trig(scan),
-                              max_range=self.params.max_range)
+    def _insert(self, scans: tuple[Scan, ...], sensors: list[Pose2D]) -> None:
+        for k, (scan, sensor) in enumerate(zip(scans, sensors, strict=True)):
+            self.grid.insert_scan(scan, sensor, *self._projectors[k].trig(scan),
+                                  max_range=self.params.max_range, new_step=k == 0)
 
     def _segment_clear(self, start: tuple[float, float], end: tuple[float, float]) -> bool:
         """Whether the straight segment keeps ``robot_radius`` from the obstacles, or, where

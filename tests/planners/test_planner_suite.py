@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from pathlib import Path
 
 import pytest
 from shapely.geometry import Polygon, box
@@ -41,12 +42,21 @@ def test_suite_runs_records_and_summarizes(tmp_path, capsys):
                               "--scenarios", "u_trap"])
     assert planner_suite.run(args) == 0
     printed = capsys.readouterr().out
-    assert "potential_field" in printed and "wavefront" in printed and "path/shortest" in printed
+    assert "potential_field" in printed and "dwa" in printed and "path/shortest" in printed
+    assert "certified-solvable episodes only" in printed
     summary = json.loads((tmp_path / "summary.json").read_text())
     rows = {r["planner"]: r for r in summary["overall"]}
     assert rows["potential_field"]["stuck_count"] == 1 and rows["potential_field"]["success_pct"] == 0
     assert rows["wavefront"]["success_pct"] == 100 and rows["wavefront"]["path_ratio"] > 1.0
+    assert rows["dwa"]["success_pct"] == 100 and rows["dwa"]["wall_hits"] == 0
+    assert summary["scanners"] == 2
+    (failed,) = summary["failures"]  # the potential field, trapped, with its picture
+    assert failed["scenario"] == "u_trap" and failed["seed"] == 0
+    assert failed["planner"] == "potential_field" and failed["cause"].startswith("stuck:")
+    assert Path(failed["picture"]).exists() and "failed runs (1)" in printed
     assert (tmp_path / "plots" / "success.png").exists()
-    assert len(list((tmp_path / "records").glob("*.json"))) == 2
+    assert len(list((tmp_path / "records").glob("*.json"))) == 3
     with pytest.raises(ValueError, match="unknown planner 'astar'"):
         planner_suite.suite_configs(["straight"], 1, ["astar"], "odometry", False, 10)
+    with pytest.raises(ValueError, match="--scanners must be 1 or 2"):
+        planner_suite.suite_configs(["straight"], 1, ["dwa"], "odometry", False, 10, scanners=3)

@@ -33,8 +33,10 @@ RECORDED = [
      "5ee82e019130a79234332dbf9b859b3b45a1a3d09089c9f23eb1ca4da952cbca"),
     (dict(scenario="u_trap", localizer="ground_truth", planner="wavefront", seed=0, max_steps=150),
      "1138ac1c35a085d0680e876fa21a6efeaa5133df50d26bcb66e5f4abfe13ffd9"),
+    # one scanner: the recording predates cluttered's rear LMS 200 (issue 14)
     (dict(scenario="cluttered", localizer="odometry", planner="potential_field", seed=7,
-          max_steps=80), "2a313630adbdf584c01787c21293d2f410d120ef8b4ad94b707bbf2258ddcecf"),
+          max_steps=80, env_kwargs={"laser": [None]}),
+     "2a313630adbdf584c01787c21293d2f410d120ef8b4ad94b707bbf2258ddcecf"),
 ]
 
 

@@ -1,0 +1,88 @@
+"""The dynamic-window planner: its window, its rollouts in the loop, people and honesty."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import planners
+from corridor_env import scenarios
+from corridor_env.geometry import Pose2D
+from corridor_env.lms200_model import LMS200Config, SimulatedLMS200
+from corridor_env.loop import run_episode
+from corridor_env.platform import Body
+from planners.dwa import DwaPlanner
+
+FRONT, REAR = (0.25, 0.0, 0.0), (-0.25, 0.0, math.pi)
+
+
+def _two_lasers():
+    return {"laser": [SimulatedLMS200(LMS200Config(mount=m)) for m in (FRONT, REAR)]}
+
+
+def test_the_window_is_what_the_wheels_reach_in_one_period():
+    body = Body(max_wheel_speed=1.0, max_wheel_accel=2.0, dt=0.1)
+    planner = DwaPlanner(body=body, max_speed=0.6, max_reverse=0.3)
+    planner.reset((5.0, 0.0))
+    left, right = planner.window()
+    assert np.all(np.abs(left) <= 0.2 + 1e-12) and np.all(np.abs(right) <= 0.2 + 1e-12)
+    planner._wheels = (0.6, 0.6)  # cruising at the speed cap
+    left, right = planner.window()
+    assert np.all(np.abs(left - 0.6) <= 0.2 + 1e-12) and np.all(np.abs(right - 0.6) <= 0.2 + 1e-12)
+    assert np.all(0.5 * (left + right) <= 0.6 + 1e-9) and (0.5 * (left + right)).min() < 0.45
+
+
+def test_dwa_chooses_wheel_speeds_that_the_controller_passes_within_its_limits():
+    controller = planners.Controller(track_width=0.45, max_wheel_speed=1.0, max_wheel_accel=2.0,
+                                     dt=0.1)
+    cmd = planners.Command(velocity=(0.1, 0.0), wheels=(0.15, 0.05))
+    assert controller.command(Pose2D(), cmd) == pytest.approx((0.15, 0.05))
+    too_fast = planners.Command(wheels=(0.9, -0.9))  # beyond one period's acceleration
+    assert controller.command(Pose2D(), too_fast) == pytest.approx((0.35, -0.15))
+    with pytest.raises(ValueError, match="wheels"):
+        planners.Command(wheels=(math.nan, 0.0))
+
+
+def test_dwa_escapes_the_u_trap_without_touching_anything():
+    result = run_episode(scenario="u_trap", planner="dwa", localizer="ground_truth", seed=0,
+                         max_steps=600)
+    assert result.success and result.collisions == 0
+    assert result.min_clearance_m > 0.03
+    wheels = result.trace.wheels
+    assert np.all(np.abs(np.diff(wheels, axis=0)) <= 0.2 + 1e-9)  # the dynamic window held
+
+
+def test_dwa_steps_aside_for_a_person_walking_head_on():
+    hall = scenarios.from_mapping({
+        "corridor": [{"path": [[0, 0], [14, 0]], "width": 3.0}],
+        "mover": [{"path": [[13, 0.0], [1, 0.0]], "speed": 0.8, "phase": 0.0}],  # turns behind it
+        "start": {"pose": [1.0, 0.0, 0.0]}, "goal": {"position": [13.0, 0.0]}}, "hall.toml")
+    result = run_episode(scenario=hall, planner="dwa", localizer="ground_truth", seed=0,
+                         max_steps=400, env_kwargs=_two_lasers())
+    assert result.success and result.collisions == 0
+    assert np.abs(result.trace.true_pose[:, 1]).max() > 0.5  # it left the person's line
+
+
+def test_dwa_reports_no_path_honestly(world):
+    box = np.array([[[-1, -1], [1, -1]], [[1, -1], [1, 1]], [[1, 1], [-1, 1]], [[-1, 1], [-1, -1]]],
+                   dtype=float)
+    planner = planners.make("dwa", walls=box, laser_mount=FRONT)
+    planner.reset((4.0, 0.0))
+    cmd = planner.plan(Pose2D(), world.cast(box, Pose2D(0.25, 0, 0)))
+    assert cmd.stuck and "no path" in cmd.reason
+
+
+def test_dwa_uses_every_scanner():
+    planner = planners.make("dwa", laser_mounts=(FRONT, REAR))
+    planner.reset((4.0, 0.0))
+    from tests.planners.conftest import cast
+
+    wall_behind = np.array([[[-0.9, -2.0], [-0.9, 2.0]]])
+    front = cast(wall_behind, Pose2D(0.25, 0, 0))
+    rear = cast(wall_behind, Pose2D(-0.25, 0, math.pi))
+    planner.plan(Pose2D(), (front, rear))
+    assert planner.grid.occupied()[planner.grid.cell(-0.9, 0.0)]  # seen only by the rear one
+    with pytest.raises(ValueError, match="2 laser mount"):
+        planner.plan(Pose2D(), front)
