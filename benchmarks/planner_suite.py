@@ -36,7 +36,7 @@ from scipy.sparse.csgraph import dijkstra
 import planners
 from benchmarks.options import add_common_arguments, common_options
 from benchmarks.records import write_json_atomic
-from benchmarks.report import Column, format_table, record_value, summarize
+from benchmarks.report import Column, format_table, record_value, reference_clock, summarize
 from benchmarks.sweep import run_check, run_sweep
 from benchmarks.trajectories import scenario_hash
 from corridor_env import scenarios
@@ -352,7 +352,8 @@ def run(args: argparse.Namespace) -> int:
     max_steps = args.max_steps if args.max_steps is not None else (600 if opts.quick else 2000)
     configs = suite_configs(scenario_names, seeds, planner_names, args.localizer, args.use_map,
                             max_steps, args.scanners)
-    records = run_sweep(planner_task, configs, opts, desc="planners")
+    with reference_clock() as clock:  # times a reference under the sweep's load
+        records = run_sweep(planner_task, configs, opts, desc="planners")
     per_scenario = _rows(records, ["scenario", "planner"])
     overall = _rows(records, ["planner"])
     note = (f"success over certified-solvable episodes only ({sum(r['redraws_total'] for r in overall)}"
@@ -364,6 +365,9 @@ def run(args: argparse.Namespace) -> int:
     print(format_table(overall, [Column("planner", "planner"), *COLUMNS],
                        title=f"\nall scenarios (localizer {args.localizer}, {seeds} seeds, "
                              f"{args.scanners} scanner(s)); {note}"))
+    ratios = ", ".join(f"{r['planner']} {r['plan_median_s'] / clock.wall_s:.3f}"
+                       for r in overall if r["plan_median_s"] is not None)
+    print(f"plan step median / in-run reference: {ratios} ({clock.note()})")
     plots = _plot(records, opts.out, planner_names)
     failed = failures(records)
     pictures = {(Path(r["config"]["scenario"]).stem, r["config"]["seed"], r["config"]["planner"]):
@@ -375,7 +379,9 @@ def run(args: argparse.Namespace) -> int:
     write_json_atomic(opts.out / "summary.json",
                       {"per_scenario": per_scenario, "overall": overall, "failures": failed,
                        "note": note, "localizer": args.localizer, "use_map": args.use_map,
-                       "scanners": args.scanners, "plan_budget_ms": LMS_PERIOD_MS})
+                       "scanners": args.scanners, "plan_budget_ms": LMS_PERIOD_MS,
+                       "timing_reference": {"wall_s": clock.wall_s, "cpu_s": clock.cpu_s,
+                                            "load_average": clock.load, "cpus": clock.cpus}})
     for path in plots:
         print(f"plot: {path}")
     return 0

@@ -13,6 +13,8 @@ from benchmarks.__main__ import SUBCOMMANDS
 from benchmarks.__main__ import main as benchmarks_main
 from corridor_env.cli import version_text
 from corridor_env.loop_cli import main as loop_main
+from corridor_env.scenarios import main as scenarios_main
+from hardware.drives.__main__ import main as drives_main
 from hardware.lms200.__main__ import main as lms200_main
 from hardware.logs import main as logs_main
 
@@ -24,6 +26,8 @@ CLIS = {
     "corridor_env.loop": loop_main,
     "hardware.lms200": lms200_main,
     "hardware.logs": logs_main,
+    "corridor_env.scenarios": scenarios_main,
+    "hardware.drives": drives_main,
 }
 
 
@@ -153,6 +157,11 @@ def test_logs_user_errors(tmp_path, capsys, empty_log, corrupt_log):
                         (["convert", str(corrupt_log), out], ("line 2",))):
         assert_one_line_error(capsys, exit_status(logs_main, argv), *words)
     assert not (tmp_path / "out.bag").exists()
+
+
+@pytest.mark.parametrize("name", list(CLIS))
+def test_every_cli_rejects_a_bad_command_line_in_one_line(name, capsys):
+    assert_one_line_error(capsys, exit_status(CLIS[name], ["--no-such-option"]))
 
 
 def test_entry_points_print_one_line_and_no_traceback(tmp_path):
