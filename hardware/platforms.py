@@ -1,7 +1,8 @@
-"""Hardware platforms for the closed loop: a recorded log (`LogPlatform`) and the real
+"""Hardware platforms for the closed loop: a recorded log or ROS bag (`LogPlatform`) and the real
 robot (`RobotPlatform`: LMS 200 lasers on serial lines plus CiA 402 drives on CAN).
 
-``python -m corridor_env.loop --platform log --platform-param log=run.clf`` and
+``python -m corridor_env.loop --platform log --platform-param log=run.clf`` (or
+``bag=run.bag``) and
 ``--platform robot --platform-param can=socketcan:can0 --platform-param
 lasers='["/dev/ttyUSB0"]'`` find these through `corridor_env.platform.PLATFORMS`.
 The digital twin is `hardware.twin.TwinPlatform`.
@@ -61,13 +62,24 @@ class LogPlatform(ReplayPlatform):
 
     @classmethod
     def from_config(cls, cfg: Any) -> LogPlatform:
-        """``platform_params``: ``log`` (path, required), ``rear``, ``scans``."""
-        params: Mapping[str, Any] = dict(cfg.platform_params)
-        unknown = sorted(set(params) - {"log", "rear", "scans"})
-        if unknown or "log" not in params:
-            raise ValueError("the log platform takes platform_params log=PATH (required), "
-                             f"rear, scans; got {sorted(params)}")
-        return cls(params["log"], rear=bool(params.get("rear", False)), scans=params.get("scans"))
+        """``platform_params``: ``log`` (a CARMEN log) or ``bag`` (a ROS 1 or ROS 2 bag,
+        read by `hardware.bags.read_bag` with its ``scan_topic``, ``odom_topic``,
+        ``odom_frame``, ``base_frame``), and ``rear``, ``scans``."""
+        params = dict(cfg.platform_params)
+        bag_options = {"scan_topic", "odom_topic", "odom_frame", "base_frame"}
+        unknown = sorted(set(params) - {"log", "bag", "rear", "scans"} - bag_options)
+        if unknown or ("log" in params) == ("bag" in params) or (
+                "log" in params and bag_options & set(params)):
+            raise ValueError("the log platform takes platform_params log=PATH or bag=PATH "
+                             f"(with {', '.join(sorted(bag_options))}), rear, scans; got "
+                             f"{sorted(params)}")
+        if "bag" in params:
+            from hardware.bags import read_bag  # rosbags only when a bag is replayed
+
+            log = read_bag(params["bag"], **{k: params[k] for k in bag_options & set(params)})
+        else:
+            log = params["log"]
+        return cls(log, rear=bool(params.get("rear", False)), scans=params.get("scans"))
 
 
 

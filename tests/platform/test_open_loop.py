@@ -156,3 +156,22 @@ def test_benchmarks_real_scores_a_recorded_run(tmp_path):
     assert 0.0 < raw["score"]["trans_m"]["mean"] < 0.05
     assert loop["score"]["trans_m"]["mean"] == pytest.approx(raw["score"]["trans_m"]["mean"],
                                                              abs=1e-5)
+
+
+@pytest.mark.parametrize("name", ["run.bag", "run_ros2"])
+def test_a_ros_bag_replays_like_its_carmen_log(tmp_path, name):
+    from hardware.bags import write_bag
+
+    path = tmp_path / "run.clf"
+    run_episode(localizer="odometry", seed=1, max_steps=20, record=str(path), **SHORT)
+    bag = write_bag(read_carmen(path), tmp_path / name)
+    replays = [run_episode(platform="log", platform_params=params, planner=None,
+                           localizer="odometry")
+               for params in ({"log": str(path)}, {"bag": str(bag)})]
+    assert replays[1].steps == replays[0].steps == 20
+    assert replays[1].laser_mount == pytest.approx((0.25, 0.0, 0.0))  # from the bag's TF
+    np.testing.assert_allclose(replays[1].trace.odometry, replays[0].trace.odometry, atol=1e-5)
+    np.testing.assert_allclose(replays[1].trace.estimate, replays[0].trace.estimate, atol=1e-5)
+    with pytest.raises(ValueError, match="log=PATH or bag=PATH"):
+        run_episode(platform="log", platform_params={"log": str(path), "bag": str(bag)},
+                    planner=None)
