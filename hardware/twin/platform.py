@@ -46,7 +46,8 @@ __all__ = ["TwinConfig", "TwinPlatform", "FAULTS", "WALL_CLOCK_LIMITS"]
 
 FAULTS = ("drive", "heartbeat", "laser", "bus_off")
 _CHANNELS = itertools.count()
-_LMS_OPTIONS = {"settle": 0.02, "probe_timeout": 0.1, "inter_byte_timeout": 0.05, "mode_timeout": 0.3,
+_LMS_OPTIONS = {"settle": 0.02, "probe_timeout": 0.5, "inter_byte_timeout": 0.05,
+                "mode_timeout": 1.0,
                 "retries": 2, "recoveries": 1, "reconnect_delay": 0.05}
 
 

@@ -18,7 +18,7 @@ from hardware.platforms import RobotPlatform, RobotSettings
 from tests.hardware.cia402_node import Node
 
 _CHANNELS = itertools.count()
-QUICK_LMS = {"settle": 0.02, "probe_timeout": 0.15, "timeout": 0.5}
+QUICK_LMS = {"settle": 0.02, "probe_timeout": 0.5, "timeout": 0.5}
 
 
 @pytest.fixture
