@@ -74,6 +74,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--animate", metavar="GIF", help="save an animation of the episode")
     p.add_argument("--out", metavar="DIR",
                    help="save episode.json, episode.clf (CARMEN) and TUM files here")
+    p.add_argument("--bag", choices=("mcap", "sqlite3", "ros1"), default=None,
+                   help="with --out, also save the episode as a ROS bag there: a ROS 2 bag "
+                        "folder episode_bag (mcap or sqlite3) or a ROS 1 episode.bag")
     p.add_argument("--overwrite", action="store_true",
                    help="replace existing --plot, --animate, --out and --mcap files "
                         "(default: refuse)")
@@ -100,8 +103,13 @@ def build_parser() -> argparse.ArgumentParser:
 def _check_outputs(args: argparse.Namespace) -> None:
     """Refuse existing outputs (without --overwrite) before the episode runs."""
     files = [Path(f) for f in (args.plot, args.animate) if f]
+    if args.bag and not args.out:
+        raise ValueError("--bag needs --out (the folder to save the bag in)")
     if args.out:
         files += saved_paths(args.out)
+        bag = Path(args.out) / ("episode.bag" if args.bag == "ros1" else "episode_bag")
+        if args.bag and bag.exists() and not args.overwrite:
+            raise ValueError(f"{bag} exists; refusing to overwrite it (allow it with --overwrite)")
     for f in files:
         new_path(f, args.overwrite)
     if args.mcap:
@@ -157,7 +165,7 @@ def _main(args: argparse.Namespace) -> int:
     finally:
         if live is not None:
             live.close()
-    saved = result.save_all(args.out, overwrite=args.overwrite) if args.out else []
+    saved = result.save_all(args.out, overwrite=args.overwrite, bag=args.bag) if args.out else []
     if args.plot:
         saved.append(plot_episode(result, args.plot, overwrite=args.overwrite))
     if args.animate:

@@ -541,10 +541,9 @@ def _vector3(value: Any, what: str) -> tuple[float, float, float]:
     return x, y, t
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m corridor_env.scenarios {list,export}``: list the built-in scenarios, or
-    write one (or a TOML file) as a ROS map_server map (PGM/PNG + YAML)."""
-    from corridor_env.cli import ArgumentParser, add_version, run_cli
+def build_parser() -> Any:
+    """The ``python -m corridor_env.scenarios`` command line."""
+    from corridor_env.cli import ArgumentParser, add_version
 
     parser = ArgumentParser(prog="python -m corridor_env.scenarios",
                             description="The scenario library: list it, export as maps.")
@@ -559,7 +558,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="cell size [m] (default: %(default)s)")
     ex.add_argument("--format", choices=("pgm", "png"), default="pgm", help="image format")
     ex.add_argument("--overwrite", action="store_true", help="replace existing files")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m corridor_env.scenarios {list,export}``: list the built-in scenarios, or
+    write one (or a TOML file) as a ROS map_server map (PGM/PNG + YAML)."""
+    from corridor_env.cli import run_cli
+
+    args = build_parser().parse_args(argv)
 
     def work() -> int:
         if args.command == "list":

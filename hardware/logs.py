@@ -846,9 +846,9 @@ def convert(source: str | os.PathLike[str], target: str | os.PathLike[str], *,
     return write_bag(log, dst, storage=storage, overwrite=overwrite)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``python -m hardware.logs convert IN OUT``: see `convert`."""
-    from corridor_env.cli import ArgumentParser, add_version, run_cli
+def build_parser() -> Any:
+    """The ``python -m hardware.logs`` command line."""
+    from corridor_env.cli import ArgumentParser, add_version
 
     parser = ArgumentParser(prog="python -m hardware.logs",
                             description="Recorded laser logs: convert between CARMEN logs and "
@@ -874,7 +874,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--storage", choices=("sqlite3", "mcap"), default=None,
                    help="ROS 2 storage (default: mcap for *.mcap, else sqlite3)")
     p.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m hardware.logs convert IN OUT``: see `convert`."""
+    from corridor_env.cli import run_cli
+
+    args = build_parser().parse_args(argv)
 
     def work() -> int:
         kinds = (_log_kind(args.source, "IN", True), _log_kind(args.target, "OUT", False))

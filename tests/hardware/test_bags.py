@@ -206,3 +206,18 @@ def test_an_episode_is_recorded_as_a_bag(tmp_path):
     assert [float(p.value) for p in log.params] == pytest.approx(list(result.laser_mount), abs=1e-9)
     with pytest.raises(ValueError, match="exists"):
         result.save_all(tmp_path / "ep", bag="mcap")
+
+
+def test_loop_cli_saves_a_bag_with_out(tmp_path, capsys):
+    from corridor_env.loop_cli import main as loop_main
+
+    out = tmp_path / "run"
+    argv = ["--scenario", "straight", "--localizer", "odometry", "--max-steps", "5",
+            "--out", str(out), "--bag", "ros1"]
+    loop_main(argv)
+    log = read_bag(out / "episode.bag")
+    assert len(log.laser) == 6
+    assert loop_main(argv) == 2  # the bag exists
+    assert "episode" in capsys.readouterr().err
+    assert loop_main(["--scenario", "straight", "--bag", "mcap"]) == 2
+    assert "--bag needs --out" in capsys.readouterr().err
