@@ -4,7 +4,8 @@ with `rosbags` (pure Python, no ROS install).
 A bag is read into a `CarmenLog`, the project's in-memory log, so that everything that
 replays a CARMEN log replays a bag too:
 
-- ``sensor_msgs/LaserScan`` on the scan topic -> the laser block. Each scan keeps its
+- ``sensor_msgs/LaserScan`` on the scan topic -> the laser block (float32 readings widened
+  to their shortest decimal, `widen_float32`). Each scan keeps its
   beam layout, ``range_min``/``range_max``, REP-117 values (``+inf`` no return, ``-inf``
   too close, ``nan`` error are kept; a reading above ``range_max`` becomes ``+inf``, one
   below ``range_min`` ``-inf``) and its intensities (when every scan has one per beam).
@@ -47,7 +48,7 @@ from hardware.logs import (
     rep117_ranges,
 )
 
-__all__ = ["read_bag", "write_bag", "write_episode_bag", "bag_kind", "BagError", "MOUNT_PARAMS_FRONT",
+__all__ = ["read_bag", "write_bag", "write_episode_bag", "widen_float32", "bag_kind", "BagError", "MOUNT_PARAMS_FRONT",
            "stamp_to_time", "yaw_of", "LASERSCAN", "ODOMETRY", "TFMESSAGE", "POSESTAMPED"]
 
 LASERSCAN = "sensor_msgs/msg/LaserScan"
@@ -143,13 +144,33 @@ def _need_topic(bag: Path, topic: str, msgtype: str, topics: dict[str, str], wha
         raise BagError(f"{bag}: topic {topic} holds {topics[topic]}, not {msgtype}")
 
 
+def widen_float32(values: NDArray[np.float32]) -> NDArray[np.float64]:
+    """float32 readings as float64, each the shortest decimal (at most 8 places) that
+    rounds to the same float32: a float32 1.23 reads as 1.23, not 1.2300000190734863.
+    The float32 value is unchanged; non-finite values pass through."""
+    x32 = np.asarray(values, dtype=np.float32)
+    x64 = x32.astype(np.float64)
+    out = x64.copy()
+    todo = np.isfinite(x64)
+    with np.errstate(over="ignore", invalid="ignore"):
+        for places in range(9):
+            if not todo.any():
+                break
+            cand = np.round(x64[todo], places)
+            ok = cand.astype(np.float32) == x32[todo]
+            idx = np.flatnonzero(todo)[ok]
+            out[idx] = cand[ok]
+            todo[idx] = False
+    return out
+
+
 def _read_scans(reader: Any, bag: Path, topic: str, topics: dict[str, str]) -> dict[str, Any]:
     _need_topic(bag, topic, LASERSCAN, topics, "scans")
     stamps, ranges, inten = [], [], []
     layout = frame = None
     for conn, _, raw in reader.messages(connections=_connections(reader, topic)):
         msg = reader.deserialize(raw, conn.msgtype)
-        r = np.asarray(msg.ranges, dtype=np.float64)
+        r = widen_float32(msg.ranges)
         this = (r.size, float(msg.angle_min), float(msg.angle_increment),
                 float(msg.range_min), float(msg.range_max))
         if layout is None:

@@ -221,3 +221,13 @@ def test_loop_cli_saves_a_bag_with_out(tmp_path, capsys):
     assert "episode" in capsys.readouterr().err
     assert loop_main(["--scenario", "straight", "--bag", "mcap"]) == 2
     assert "--bag needs --out" in capsys.readouterr().err
+
+
+def test_float32_readings_widen_to_their_shortest_decimal():
+    from hardware.bags import widen_float32
+
+    x = np.array([1.23, 0.0, 81.83, 12.345678, np.inf, -np.inf, np.nan], dtype=np.float32)
+    w = widen_float32(x)
+    assert list(w[:3]) == [1.23, 0.0, 81.83]
+    assert np.all(w[:4].astype(np.float32) == x[:4])  # the float32 value is kept
+    assert w[4] == np.inf and w[5] == -np.inf and np.isnan(w[6])
