@@ -30,6 +30,9 @@ above the laser's maximum range (FLASER: `NO_RETURN_M`, 80 m) means no return (`
 a reading <= 0 is ``-inf``. FLASER beam ``i`` is at ``-90 deg + i * 1 deg`` (CARMEN's
 convention for SICK scans; 180 beams span -90 .. +89 deg). ``.relations`` files (``t1 t2 x y z roll pitch yaw``) hold the
 ground-truth relative motions of Kuemmerle et al. 2009; see `read_relations`.
+
+``python -m hardware.logs convert IN OUT`` converts between CARMEN logs and ROS bags
+(`convert`; the formats from the paths, see `hardware.bags`).
 """
 
 from __future__ import annotations
