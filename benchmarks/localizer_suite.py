@@ -7,6 +7,14 @@ differ only by the method. **closed_loop**: each localizer's estimate drives the
 (localize -> plan -> control -> step, `corridor_env.loop`), so errors feed back into
 the path. ``--replay`` runs the replay mode only.
 
+Named SLAM scenarios (`SLAM_SCENARIOS`: ``university_laps``, ``aliased_corridors``) are
+recorded along their scripted routes (`benchmarks.routes`: laps that come back where they
+have been) instead of start-to-goal; they run only when named (``--scenarios
+university_laps aliased_corridors --replay``). A localizer that revises its past
+(``revises_past``) is scored on its final trajectory, with its online estimates' ATE
+beside it, its accepted loop closures and how many of them are false (their measured
+relative pose more than `FALSE_LOOP_M` or `FALSE_LOOP_RAD` from the true one).
+
 Scored per run (design section 7): drift in % of the distance travelled, ATE RMSE and
 max, RPE per metre, share of ``ok=False`` updates, update time median and p99; tables
 per scenario and overall, paired comparisons between localizers on the same seeds
@@ -29,16 +37,19 @@ import numpy as np
 
 import localizers
 from benchmarks.localizer_specs import base_name, resolve, with_profiles
-from benchmarks.metrics import timing_stats, trajectory_metrics
+from benchmarks.metrics import distance_travelled, timing_stats, trajectory_metrics
 from benchmarks.options import CommonOptions, add_common_arguments, common_options
+from benchmarks.routes import ROUTES, record_route
 from benchmarks.sweep import run_check, run_sweep
 from benchmarks.trajectories import (
     Trajectory,
     recording_task,
     require_same_scenario,
     scenario_hash,
+    trajectory_file,
 )
 from corridor_env import scenarios
+from corridor_env.geometry import relative_arrays
 
 __all__ = [
     "MODES",
@@ -54,6 +65,12 @@ __all__ = [
 ]
 
 MODES = ("replay", "closed_loop")
+SLAM_SCENARIOS = tuple(ROUTES)
+"""The named SLAM scenarios, recorded along `benchmarks.routes.ROUTES`."""
+FALSE_LOOP_M = 0.2
+FALSE_LOOP_RAD = 0.05
+"""A loop closure whose relative pose is off the truth by more than these [m, rad] is
+false (a correct one is off by a few cm at most)."""
 QUICK_SCENARIOS = ("straight", "l_turn")
 QUICK_MAX_STEPS = 700
 """Enough for the L-turn's corner (about 17 m in) and some metres past it."""
@@ -127,6 +144,22 @@ def recording_configs(suite: SuiteConfig) -> list[dict[str, Any]]:
     ]
 
 
+def suite_recording_task(config: dict[str, Any], root: str) -> dict[str, Any]:
+    """`recording_task`, or for a named SLAM scenario its scripted route (the route, not
+    ``max_steps``, sets its length)."""
+    if config["scenario"] not in ROUTES:
+        return recording_task(config, root)
+    require_same_scenario(config)
+    traj, outcome = record_route(config["scenario"], config["seed"])
+    return {
+        "sha256": traj.content_hash(),
+        "outcome": outcome,
+        "steps": len(traj),
+        "distance_m": float(distance_travelled(traj.truth)[-1]),
+        "files": {trajectory_file(config["scenario"], config["seed"]): traj},
+    }
+
+
 def replay_configs(suite: SuiteConfig, recordings: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """One replay per recording and localizer, naming the recording's file and hash."""
     return [
@@ -177,11 +210,30 @@ def replay_task(config: dict[str, Any], root: str) -> dict[str, Any]:
     from corridor_env.loop import run_on  # imported lazily: it needs the planners
 
     traj = Trajectory.load(Path(root) / config["trajectory"], config["trajectory_sha256"])
-    res = run_on(traj.platform(), localizer=base_name(config["localizer"]),
-                 localizer_params=config["params"], planner=None, seed=config["seed"])
+    name = base_name(config["localizer"])
+    if not localizers.registry.get(name).revises_past:
+        res = run_on(traj.platform(), localizer=name, localizer_params=config["params"],
+                     planner=None, seed=config["seed"])
+        tr = res.trace
+        return _scored(tr.estimate, traj.truth, tr.localizer_ok[1:], tr.stage_time[1:, 0],
+                       list(tr.localizer_reason[1:]))
+    loc = localizers.make(name, **config["params"],
+                          laser_mount=tuple(float(v) for v in traj.mount))
+    res = run_on(traj.platform(), localizer_object=loc, planner=None, seed=config["seed"])
     tr = res.trace
-    return _scored(tr.estimate, traj.truth, tr.localizer_ok[1:], tr.stage_time[1:, 0],
-                   list(tr.localizer_reason[1:]))
+    out = _scored(res.refined, traj.truth, tr.localizer_ok[1:], tr.stage_time[1:, 0],
+                  list(tr.localizer_reason[1:]))
+    closures = loc.loop_closures()
+    measured = np.array([c.pose for c in closures]).reshape(-1, 3)
+    a = np.array([c.scan_a for c in closures], dtype=int)
+    b = np.array([c.scan_b for c in closures], dtype=int)
+    error = relative_arrays(measured, relative_arrays(traj.truth[b], traj.truth[a]))
+    false = (np.hypot(error[:, 0], error[:, 1]) > FALSE_LOOP_M) | (np.abs(error[:, 2])
+                                                                    > FALSE_LOOP_RAD)
+    online = trajectory_metrics(tr.estimate, traj.truth, tr.localizer_ok[1:])
+    out.update(online_ate_rmse_m=online["ate_rmse_m"], loop_closures=len(closures),
+               false_loops=int(false.sum()))
+    return out
 
 
 def closed_loop_task(config: dict[str, Any], root: str) -> dict[str, Any]:
@@ -205,7 +257,8 @@ def run_suite(suite: SuiteConfig, opts: CommonOptions) -> list[dict[str, Any]]:
     run records (replays first)."""
     runs: list[dict[str, Any]] = []
     if "replay" in suite.modes:
-        recordings = run_sweep(recording_task, recording_configs(suite), opts, desc="recording")
+        recordings = run_sweep(suite_recording_task, recording_configs(suite), opts,
+                               desc="recording")
         runs += run_sweep(replay_task, replay_configs(suite, recordings), opts, desc="replay")
     if "closed_loop" in suite.modes:
         runs += run_sweep(closed_loop_task, closed_loop_configs(suite), opts, desc="closed loop")
@@ -229,13 +282,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def default_suite(quick: bool, **overrides: Any) -> SuiteConfig:
-    """The full suite (every built-in scenario, 10 seeds, 1000 steps, both modes) or the
+    """The full suite (every built-in scenario but the named SLAM ones, 10 seeds, 1000
+    steps, both modes) or the
     quick one (`QUICK_SCENARIOS`, `QUICK_SEEDS` seeds, `QUICK_MAX_STEPS` steps); any
     `SuiteConfig` field given in ``overrides`` (not None) replaces the default."""
     available = scenarios.available()
     defaults: dict[str, Any] = {
         "scenarios": tuple(s for s in QUICK_SCENARIOS if s in available) if quick
-        else tuple(available),
+        else tuple(s for s in available if s not in SLAM_SCENARIOS),
         "seeds": QUICK_SEEDS if quick else 10,
         "localizers": default_localizers(),
         "modes": MODES,
@@ -270,4 +324,13 @@ def run(args: argparse.Namespace) -> int:
     with reference_clock() as clock:  # times a reference under the sweep's load
         runs = run_suite(suite, opts)
     print(write_report(runs, opts.out, suite.localizers, clock))
+    slam = [r for r in runs if "false_loops" in r["result"]]
+    if slam:
+        print("SLAM (final trajectory): scenario, seed, localizer, ATE RMSE final / online [m], "
+              "loop closures, false")
+    for r in slam:
+        c, res = r["config"], r["result"]
+        print(f"  {c['scenario']} seed {c['seed']} {c['localizer']}: "
+              f"{res['ate_rmse_m']:.4f} / {res['online_ate_rmse_m']:.4f}, "
+              f"{res['loop_closures']} loops, {res['false_loops']} false")
     return 0 if all(math.isfinite(r["result"]["ate_rmse_m"]) for r in runs) else 1

@@ -61,13 +61,15 @@ class Estimate:
 @dataclass(frozen=True)
 class LoopClosure:
     """An accepted loop closure: the older node ``a`` and the newer node ``b`` of the
-    method's graph (at the scans ``scan_a``, ``scan_b`` of the run, 0 = the reset scan)
-    and the match ``score`` in [0, 1]."""
+    method's graph (the robot poses at the scans ``scan_a``, ``scan_b`` of the run, 0 =
+    the reset scan), the measured ``pose`` of ``b`` seen from ``a`` (x [m], y [m],
+    theta [rad]) and the match ``score`` in [0, 1]."""
 
     a: int
     b: int
     scan_a: int
     scan_b: int
+    pose: tuple[float, float, float]
     score: float
 
 

@@ -391,7 +391,8 @@ class ICPGraphLocalizer(Localizer):
         return compose_arrays(nodes[np.asarray(self._scan_node)], np.asarray(self._scan_offset))
 
     def loop_closures(self) -> tuple[LoopClosure, ...]:
-        """The loop edges in the graph now (older node, newer node, their scans, score)."""
+        """The loop edges in the graph now (nodes, their scans, measured pose, score)."""
         return tuple(LoopClosure(e.a, e.b, self._node_scan_index[e.a],
-                                 self._node_scan_index[e.b], e.score)
+                                 self._node_scan_index[e.b],
+                                 tuple(float(v) for v in e.z), e.score)
                      for e in self._edges if e.loop)
