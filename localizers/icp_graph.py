@@ -5,9 +5,10 @@ Tracking is the scan-to-submap `ICPLocalizer`. Every ``node_distance_m`` (or
 by the tracked relative motion. Loop closing (`localizers.loop_closure`):
 
 1. **candidates**: older nodes (at least ``loop_min_age_nodes`` back) whose estimated
-   position lies inside the new node's search region, which grows with the drift the
-   graph allows between the two (``loop_search_m + loop_drift * path``, path = the
-   shortest graph path between them, loop edges counting nothing), at most
+   position lies inside the new node's search region, which grows with the uncertainty
+   the graph accumulates between the two (``loop_search_m + loop_drift * sum sigma``:
+   the chain edges' position standard deviations summed along the least uncertain graph
+   path, accepted loop edges counting nothing), at most
    ``loop_candidates`` per node, closest relative to their region first;
 2. **search**: a correlative branch-and-bound match of the new scan against the older
    node's submap over that whole region (no initial guess needed);
@@ -69,9 +70,12 @@ class ICPGraphParams:
     99.9 % point) are removed.
 
     Candidates: older by at least ``loop_min_age_nodes`` nodes (so the two submaps do not
-    share scans); search region ``loop_search_m`` [m] + ``loop_drift`` x path [m] (a
-    bound about 3x the tracking drift rate), capped at ``loop_search_max_m`` [m], and
-    ``loop_search_rad`` [rad] + ``loop_drift_rad_per_m`` [rad/m] x path, capped at pi; at
+    share scans); search region ``loop_search_m`` [m] + ``loop_drift`` (3: sigmas) x the
+    summed chain position sigmas [m] (a linear sum: drift is partly systematic, e.g. an
+    odometry scale error along a corridor), capped at ``loop_search_max_m`` [m] (20 m:
+    wide enough that the aliases of repeated structure fall inside it and are seen by the
+    ambiguity test, rather than only one of them), and ``loop_search_rad`` [rad] +
+    ``loop_drift_rad_per_m`` [rad/m] x the path length [m], capped at pi; at
     most ``loop_candidates`` per node, at most ``loop_queue`` waiting (the oldest are
     dropped); the older node's submap is its scan and ``loop_window_nodes`` nodes either
     side, within ``loop_max_range_m`` [m] (indoor ranges; farther points only shrink
@@ -110,8 +114,8 @@ class ICPGraphParams:
     loop_outlier_chi2: float = 16.27
     loop_min_age_nodes: int = 10
     loop_search_m: float = 0.5
-    loop_drift: float = 0.1
-    loop_search_max_m: float = 8.0
+    loop_drift: float = 3.0
+    loop_search_max_m: float = 20.0
     loop_search_rad: float = 0.1
     loop_drift_rad_per_m: float = 0.005
     loop_candidates: int = 2
@@ -269,9 +273,12 @@ class ICPGraphLocalizer(Localizer):
         a = np.array([e.a for e in self._edges])
         b = np.array([e.b for e in self._edges])
         z = np.array([e.z for e in self._edges])
-        lengths = np.where([e.loop for e in self._edges], 0.0, np.hypot(z[:, 0], z[:, 1]))
+        loop = np.array([e.loop for e in self._edges])
+        sigma = np.array([e.sigma for e in self._edges])
+        lengths = np.where(loop, 0.0, np.hypot(z[:, 0], z[:, 1]))
         path = path_lengths(i + 1, a, b, lengths, i)[:old]
-        linear, angular = search_window(path, p.loop_search_m, p.loop_drift,
+        drift = path_lengths(i + 1, a, b, np.where(loop, 0.0, sigma[:, :2].max(axis=1)), i)[:old]
+        linear, angular = search_window(path, drift, p.loop_search_m, p.loop_drift,
                                         p.loop_search_max_m, p.loop_search_rad,
                                         p.loop_drift_rad_per_m)
         sensors = self._sensors()

@@ -2,11 +2,13 @@
 geometric verification in bounded steps.
 
 **Where to look.** The position of a new node relative to an older one is uncertain by
-the drift accumulated along the graph between them: the shortest path through the graph
-(`path_lengths`: chain edges count their length, accepted loop edges nothing, since a
-closure resets the drift between the places it joins). The search region of a candidate
-pair is that path length times a drift rate plus a floor (`search_window`), so it grows
-from a few decimetres just after a closure to metres after a long loop without one.
+the drift accumulated along the graph between them: summed over the least uncertain
+path through the graph (`path_lengths` with the chain edges' standard deviations as
+lengths; accepted loop edges count nothing, since a closure resets the drift between the
+places it joins). The search region of a candidate pair is a multiple of that plus a
+floor (`search_window`), so it grows from a few decimetres just after a closure to metres
+after a long loop without one, and faster where the tracker could not see a direction
+(a corridor's length, where odometry's error takes over).
 
 **How to match.** `LoopJob` matches the new node's scan against the older node's submap
 (its scans and those of its chain neighbours) with the global correlative search of
@@ -91,12 +93,14 @@ def path_lengths(n: int, a: np.ndarray, b: np.ndarray, lengths: np.ndarray,
     return dijkstra(graph, directed=False, indices=source)
 
 
-def search_window(path_m: np.ndarray, floor_m: float, drift: float, cap_m: float,
-                  floor_rad: float, drift_rad_per_m: float) -> tuple[np.ndarray, np.ndarray]:
+def search_window(path_m: np.ndarray, sigma_m: np.ndarray, floor_m: float, sigmas: float,
+                  cap_m: float, floor_rad: float, drift_rad_per_m: float,
+                  ) -> tuple[np.ndarray, np.ndarray]:
     """Linear [m] and angular [rad] half-widths of the search region for nodes whose
-    graph paths are ``path_m`` [m] long: ``floor + drift * path``, capped at ``cap_m``
-    and pi."""
-    linear = np.minimum(cap_m, floor_m + drift * path_m)
+    graph paths are ``path_m`` [m] long and accumulate the position uncertainty
+    ``sigma_m`` [m]: ``floor_m + sigmas * sigma_m`` capped at ``cap_m``, and
+    ``floor_rad + drift_rad_per_m * path_m`` capped at pi."""
+    linear = np.minimum(cap_m, floor_m + sigmas * sigma_m)
     angular = np.minimum(math.pi, floor_rad + drift_rad_per_m * path_m)
     return linear, angular
 

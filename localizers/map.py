@@ -16,6 +16,7 @@ import argparse
 from pathlib import Path
 
 import numpy as np
+from scipy.ndimage import minimum_filter
 
 import localizers
 from corridor_env.cli import ArgumentParser, add_version, existing_file, localizer_name, run_cli
@@ -23,6 +24,9 @@ from corridor_env.mapfile import OccupancyGrid, write_map
 from localizers.mapping import MappingParams, build_map
 
 __all__ = ["main", "map_from_log", "save_map_picture"]
+
+_PICTURE_PIXELS = 1200
+"""About the picture's width in pixels (8 in at 150 dpi)."""
 
 
 def map_from_log(log_path: Path, localizer: str = "icp_graph",
@@ -54,6 +58,9 @@ def save_map_picture(grid: OccupancyGrid, path: Path, trajectory: np.ndarray | N
     shade = np.full(grid.data.shape, 0.8)
     shade[grid.free()] = 1.0
     shade[grid.occupied()] = 0.0
+    thin = max(1, int(np.ceil(max(grid.width, grid.height) / _PICTURE_PIXELS)))
+    if thin > 1:  # keep one-cell walls visible once the picture has fewer pixels than cells
+        shade = minimum_filter(shade, size=2 * thin - 1)
     o, res = grid.origin, grid.resolution
     extent = (o.x, o.x + grid.width * res, o.y, o.y + grid.height * res)
     fig = Figure(figsize=(8, 8 * grid.height / max(grid.width, 1) + 0.5), layout="constrained")

@@ -115,8 +115,9 @@ def test_search_windows_grow_with_the_graph_path_and_shrink_after_a_loop():
     np.testing.assert_allclose(path, [8.0, 6.0, 4.0, 2.0, 0.0])
     closed = path_lengths(5, np.r_[a, 0], np.r_[b, 4], np.r_[lengths, 0.0], 4)
     np.testing.assert_allclose(closed, [0.0, 2.0, 4.0, 2.0, 0.0], atol=1e-6)
-    linear, angular = search_window(np.array([0.0, 10.0, 1000.0]), 0.5, 0.1, 8.0, 0.1, 0.005)
-    np.testing.assert_allclose(linear, [0.5, 1.5, 8.0])
+    linear, angular = search_window(np.array([0.0, 10.0, 1000.0]), np.array([0.0, 0.3, 20.0]),
+                                    0.5, 3.0, 8.0, 0.1, 0.005)
+    np.testing.assert_allclose(linear, [0.5, 1.4, 8.0])
     np.testing.assert_allclose(angular, [0.1, 0.15, math.pi])
 
 
