@@ -23,7 +23,7 @@ from corridor_env.cli import ArgumentParser, add_version, existing_file, localiz
 from corridor_env.mapfile import OccupancyGrid, write_map
 from localizers.mapping import MappingParams, build_map
 
-__all__ = ["main", "map_from_log", "save_map_picture"]
+__all__ = ["build_parser", "main", "map_from_log", "save_map_picture"]
 
 _PICTURE_PIXELS = 1200
 """About the picture's width in pixels (8 in at 150 dpi)."""
@@ -77,7 +77,8 @@ def save_map_picture(grid: OccupancyGrid, path: Path, trajectory: np.ndarray | N
     return path
 
 
-def _parser() -> argparse.ArgumentParser:
+def build_parser() -> argparse.ArgumentParser:
+    """The command line's parser."""
     parser = ArgumentParser(prog="python -m localizers.map",
                             description="Build a ROS map_server map (YAML + image) from a "
                                         "CARMEN log replayed through a localizer.")
@@ -98,7 +99,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """The command line; see the module docstring."""
-    args = _parser().parse_args(argv)
+    args = build_parser().parse_args(argv)
 
     def work() -> int:
         params = MappingParams(resolution_m=args.resolution)
