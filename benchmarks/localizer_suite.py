@@ -144,11 +144,9 @@ def recording_configs(suite: SuiteConfig) -> list[dict[str, Any]]:
     ]
 
 
-def suite_recording_task(config: dict[str, Any], root: str) -> dict[str, Any]:
-    """`recording_task`, or for a named SLAM scenario its scripted route (the route, not
+def route_recording_task(config: dict[str, Any], root: str) -> dict[str, Any]:
+    """`recording_task` for a named SLAM scenario: its scripted route (the route, not
     ``max_steps``, sets its length)."""
-    if config["scenario"] not in ROUTES:
-        return recording_task(config, root)
     require_same_scenario(config)
     traj, outcome = record_route(config["scenario"], config["seed"])
     return {
@@ -257,8 +255,13 @@ def run_suite(suite: SuiteConfig, opts: CommonOptions) -> list[dict[str, Any]]:
     run records (replays first)."""
     runs: list[dict[str, Any]] = []
     if "replay" in suite.modes:
-        recordings = run_sweep(suite_recording_task, recording_configs(suite), opts,
-                               desc="recording")
+        configs = recording_configs(suite)
+        recordings = run_sweep(recording_task, [c for c in configs
+                                                if c["scenario"] not in ROUTES],
+                               opts, desc="recording")
+        routes = [c for c in configs if c["scenario"] in ROUTES]
+        if routes:
+            recordings += run_sweep(route_recording_task, routes, opts, desc="route recording")
         runs += run_sweep(replay_task, replay_configs(suite, recordings), opts, desc="replay")
     if "closed_loop" in suite.modes:
         runs += run_sweep(closed_loop_task, closed_loop_configs(suite), opts, desc="closed loop")
