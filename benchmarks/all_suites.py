@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import sys
 import time
 import traceback
 
 from benchmarks.options import CommonOptions, add_common_arguments, common_options
 from benchmarks.report import Column, format_table
+from corridor_env.cli import USER_ERRORS, one_line
 
 __all__ = ["NOT_SUITES", "add_arguments", "run", "suite_argv", "suites"]
 
@@ -69,6 +71,9 @@ def run(args: argparse.Namespace) -> int:
         start = time.perf_counter()
         try:
             status = int(module.run(suite_args) or 0)
+        except USER_ERRORS as err:  # e.g. no data for `real`: one line, the others still run
+            print(f"python -m benchmarks {name}: error: {one_line(err)}", file=sys.stderr)
+            status = 2
         except Exception:  # one broken suite must not hide the others' results
             traceback.print_exc()
             status = 1
