@@ -207,3 +207,16 @@ def test_interpolated_odometry_matches_odom_messages(excerpt_log):
     assert len(items) == 101
     with pytest.raises(ValueError, match="odometry must be"):
         next(log.replay(odometry="wheel"))
+
+
+def test_params_of_both_carmen_layouts_read_the_same_value():
+    """Older loggers write ``PARAM name value host logger``; newer ones (FR079, MIT) put
+    the ipc stamp before the host: both give the value alone."""
+    old = parse_carmen("PARAM robot_frontlaser_offset -0.04 nohost 0\n")
+    new = parse_carmen("PARAM robot_frontlaser_offset -0.04 1071078718.462495 merci "
+                       "1071078718.462494\n")
+    for log in (old, new):
+        assert log.param_values["robot_frontlaser_offset"] == "-0.04"
+    assert new.params[0].host == "merci"
+    words = parse_carmen("PARAM robot_name my robot 12.5 host 3.0\n")
+    assert words.param_values["robot_name"] == "my robot"
