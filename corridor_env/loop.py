@@ -90,7 +90,8 @@ class LoopConfig:
     Gymnasium env; ``"log"``, ``"robot"``, ``"twin"`` from ``hardware``; see
     `corridor_env.platform.PLATFORMS`), made with ``platform_params``. ``planner=None``
     runs open loop (no goal: a log replay). ``record``: a CARMEN log path written as the
-    episode runs (flushed after every step; an interrupted run keeps what it recorded).
+    episode runs (flushed after every step; an interrupted run keeps what it recorded),
+    refused if it exists unless ``record_overwrite``.
     """
 
     scenario: str = "straight"
@@ -111,6 +112,7 @@ class LoopConfig:
     platform: str = "sim"
     platform_params: Mapping[str, Any] = field(default_factory=dict)
     record: str | None = None
+    record_overwrite: bool = False
 
     def __post_init__(self) -> None:
         for name in ("localizer_params", "planner_params", "controller_params", "env_kwargs",
@@ -244,7 +246,8 @@ def _run(cfg: LoopConfig, platform: Platform, localizer: Any,
     truth_of = _truth_reader(platform.has_truth)
     success_radius = (cfg.success_radius if cfg.success_radius is not None
                       else task.goal_tolerance + 0.2)
-    recorder = None if cfg.record is None else Recorder(cfg.record, platform.mounts, cfg)
+    recorder = None if cfg.record is None else Recorder(cfg.record, platform.mounts, cfg,
+                                                           overwrite=cfg.record_overwrite)
 
     scan, odom = reading.scans[0], reading.odom
     if localizer is not None:

@@ -115,7 +115,7 @@ def _check_outputs(args: argparse.Namespace) -> None:
     if args.mcap:
         new_path(args.mcap, args.overwrite)
     if args.record:
-        new_path(args.record)  # the recorder never replaces a log
+        new_path(args.record, args.overwrite)
 
 
 def _live_view(args: argparse.Namespace) -> Any:
@@ -157,7 +157,8 @@ def _main(args: argparse.Namespace) -> int:
             seed=args.seed, goal=args.goal, use_map=args.use_map, max_steps=args.max_steps,
             planner_params=planner_params, localizer_params=localizer_params,
             render_mode="human" if args.render else None, platform=args.platform,
-            platform_params=platform_params, record=args.record, observer=live,
+            platform_params=platform_params, record=args.record,
+            record_overwrite=args.overwrite, observer=live,
         )
     except PlatformFault as err:  # the platform could not start (no bus, no laser)
         print(f"{PROG}: error: {err}", file=sys.stderr)

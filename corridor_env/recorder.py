@@ -28,17 +28,19 @@ MOUNT_PARAMS = (("frontlaser", "robot_frontlaser_offset", "robot_frontlaser_side
 
 
 class Recorder:
-    """A CARMEN log at ``path`` (refused if it exists) for a platform with lasers at
-    ``mounts``; ``config`` (the loop's config) is written as a comment."""
+    """A CARMEN log at ``path`` (refused if it exists, unless ``overwrite``) for a
+    platform with lasers at ``mounts``; ``config`` (the loop's config) is written as a
+    comment."""
 
     def __init__(self, path: str | os.PathLike[str], mounts: Sequence[Pose2D],
-                 config: Any = None) -> None:
+                 config: Any = None, overwrite: bool = False) -> None:
         from hardware.logs import CarmenWriter  # lazy: corridor_env never imports hardware
 
         try:
-            self._writer = CarmenWriter(path, host="corridor_env")
+            self._writer = CarmenWriter(path, host="corridor_env", overwrite=overwrite)
         except FileExistsError:
-            raise ValueError(f"{path} exists; refusing to overwrite it") from None
+            raise ValueError(f"{path} exists; refusing to overwrite it (allow it with "
+                             "record_overwrite / --overwrite)") from None
         self.path = path
         self._lasers = min(len(mounts), len(MOUNT_PARAMS))
         if config is not None:

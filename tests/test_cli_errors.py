@@ -118,6 +118,7 @@ def test_loop_user_errors_come_before_the_episode(tmp_path, capsys):
         (["--plot", str(taken), "--max-steps", "2"], (str(taken), "--overwrite")),
         (["--out", str(folder), "--max-steps", "2"], ("episode.json", "--overwrite")),
         (["--planner-param", "oops", "--max-steps", "2"], ("name=value",)),
+        (["--record", str(taken), "--max-steps", "2"], (str(taken), "--overwrite")),
     ]
     for argv, words in cases:
         assert_one_line_error(capsys, exit_status(loop_main, argv), *words)
@@ -129,11 +130,15 @@ def test_loop_overwrite_replaces_the_outputs(tmp_path, capsys):
     plot = tmp_path / "run.png"
     plot.write_bytes(b"old")
     folder = tmp_path / "episode"
-    argv = ["--max-steps", "3", "--plot", str(plot), "--out", str(folder), "--overwrite"]
+    log = tmp_path / "run.clf"
+    log.write_text("old")
+    argv = ["--max-steps", "3", "--plot", str(plot), "--out", str(folder), "--record", str(log),
+            "--overwrite"]
     assert exit_status(loop_main, argv) in (0, 1)  # 3 steps: the goal is not reached
     assert exit_status(loop_main, argv) in (0, 1)  # and again, over its own files
     assert plot.read_bytes()[:4] == b"\x89PNG"
     assert (folder / "episode.json").stat().st_size > 0
+    assert log.read_text().count("\nFLASER ") == 4  # replaced: the reset and three steps
     assert "error" not in capsys.readouterr().err
 
 

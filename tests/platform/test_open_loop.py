@@ -88,6 +88,10 @@ def test_a_recording_replays_through_the_same_loop(tmp_path):
     np.testing.assert_allclose(replay.trace.estimate, sim.trace.estimate, atol=1e-5)
     with pytest.raises(ValueError, match="refusing to overwrite"):
         run_episode(localizer="odometry", max_steps=2, record=str(path), **SHORT)
+    assert len(read_carmen(path).laser) == len(sim.trace.estimate)  # the log is untouched
+    run_episode(localizer="odometry", max_steps=2, record=str(path), record_overwrite=True,
+                **SHORT)
+    assert len(read_carmen(path).laser) == 3  # replaced: the reset and two steps
 
 
 class _Interrupted(SimPlatform):
