@@ -18,7 +18,7 @@ Every control step:
 4. **Rollouts.** Each pair is held for ``horizon`` [s] (an arc), checked every ``dt``
    against the obstacle points (every scanner's returns plus the grid's remembered walls
    within reach) with the robot's box footprint, and against the predicted people (also
-   as the robot goes on straight from the arc's end, up to ``people_horizon``).
+   while the robot would stand at the arc's end, up to ``people_horizon``).
    A pair is *admissible* (Fox et al.) when the robot, after one period at that speed,
    can still brake to a stop at ``max_wheel_accel`` along its arc without touching an
    obstacle (``safety_margin``) or a predicted person (``people_margin``).
@@ -28,7 +28,8 @@ Every control step:
    ahead), clearance to the obstacle points (capped at ``clearance_cap`` [m]) and to the
    predicted people (``people_cap`` [m]), and speed; an arc that would touch an
    obstacle within the horizon if held scores up to ``collision_penalty`` less, the
-   sooner the more, one that meets a predicted person ``people_penalty`` to half that less, and progress counts only up to the contact. The best pair is sent
+   sooner the more, one that meets a predicted person (while moving or standing at its
+   end) ``people_penalty`` to half that less, and progress counts only up to the contact. The best pair is sent
    as the command's ``wheels``.
 
 When no pair is admissible: if some pairs only meet a predicted person, the robot
@@ -66,7 +67,7 @@ _NAV_WEIGHT = 1.5  # heuristic weight of the global A* (its path is at most 1.5 
 _SETTLED = 5  # [steps] a cell hit this many steps in a row is a wall, box or someone standing
 _WALL_GAP = 0.2  # [m] a person's returns lie at least this far from every explained return
 _WALKING = 0.45  # [m/s] a slower track is left to the obstacle points
-_SAME_PACE = 0.15  # [m/s] a track this near the robot's own velocity is not a walking person
+_SAME_PACE = 0.4  # [m/s] a track this near the robot's own velocity is not a walking person
 
 
 @njit(cache=True)
@@ -123,8 +124,8 @@ def rollouts(x, y, th, left, right, track, dt, steps, linger, accel, points, hx,
 
     Returns (K, 10): the least static and people clearance [m] over ``steps`` periods of
     ``dt`` [s] at constant speed, the first step that comes within ``margin`` /
-    ``people_margin`` (``linger + 1``: none; for the people the robot then goes on
-    straight ahead at the arc's end speed until step ``linger``), the least cost-to-go [m] along the arc up to
+    ``people_margin`` (``linger + 1``: none; for the people the robot then stands at
+    the arc's end until step ``linger``), the least cost-to-go [m] along the arc up to
     that contact, the
     end pose, and whether the braking manoeuvre (one period at the pair, then both
     wheels slowed at ``accel`` [m/s^2] to a stop) stays clear of the obstacles (1/0) and
@@ -149,13 +150,11 @@ def rollouts(x, y, th, left, right, track, dt, steps, linger, accel, points, hx,
                 phit = i
             if shit > steps and phit > linger:  # progress counts up to the first contact
                 nmin = min(nmin, _nav_at(nav, ox, oy, res, px, py))
-        # then on straight ahead at the arc's end speed: does it walk into someone's way?
+        # then standing at the end: does someone walk into where the robot stopped?
         c, s_ = math.cos(pth), math.sin(pth)
         for i in range(steps + 1, linger + 1):
-            ahead = v * (i - steps) * dt
-            qx, qy = px + c * ahead, py + s_ * ahead
             for j in range(people.shape[0]):
-                d = _box_distance(qx, qy, c, s_, hx, hy, people[j, 0] + pvel[j, 0] * i * dt,
+                d = _box_distance(px, py, c, s_, hx, hy, people[j, 0] + pvel[j, 0] * i * dt,
                                   people[j, 1] + pvel[j, 1] * i * dt) - prad[j]
                 pmin = min(pmin, d)
                 if d < people_margin and phit > i:
@@ -194,8 +193,8 @@ class DwaParams(WavefrontParams):
     docstring. ``body``: the robot's footprint, track width, wheel limits and control
     period (the platform's `Body`; the loop passes it, the `Controller` applies the same
     limits). ``samples``: wheel speeds per wheel in the window. ``horizon`` [s]; after
-    it the robot is taken to go on straight ahead at the arc's end speed until
-    ``people_horizon`` [s], so that it neither stops nor heads where a person will walk.
+    it the robot is taken to stand at the arc's end until ``people_horizon`` [s], so it
+    does not stop where a person will walk.
     ``max_reverse`` [m/s]: the fastest backward speed. ``people_margin`` [m]: the gap
     kept to a predicted person. ``reach`` [m]: remembered wall cells this near are
     obstacle points too. ``max_blocked`` [calls]: calls in a row without an admissible
