@@ -37,16 +37,16 @@ import numpy as np
 
 import localizers
 from benchmarks.localizer_specs import base_name, resolve, with_profiles
-from benchmarks.metrics import distance_travelled, timing_stats, trajectory_metrics
+from benchmarks.metrics import timing_stats, trajectory_metrics
 from benchmarks.options import CommonOptions, add_common_arguments, common_options
 from benchmarks.routes import ROUTES, record_route
 from benchmarks.sweep import run_check, run_sweep
 from benchmarks.trajectories import (
     Trajectory,
+    recording_result,
     recording_task,
     require_same_scenario,
     scenario_hash,
-    trajectory_file,
 )
 from corridor_env import scenarios
 from corridor_env.geometry import relative_arrays
@@ -149,13 +149,7 @@ def route_recording_task(config: dict[str, Any], root: str) -> dict[str, Any]:
     ``max_steps``, sets its length)."""
     require_same_scenario(config)
     traj, outcome = record_route(config["scenario"], config["seed"])
-    return {
-        "sha256": traj.content_hash(),
-        "outcome": outcome,
-        "steps": len(traj),
-        "distance_m": float(distance_travelled(traj.truth)[-1]),
-        "files": {trajectory_file(config["scenario"], config["seed"]): traj},
-    }
+    return recording_result(config, traj, outcome)
 
 
 def replay_configs(suite: SuiteConfig, recordings: list[dict[str, Any]]) -> list[dict[str, Any]]:

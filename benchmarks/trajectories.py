@@ -194,6 +194,13 @@ def recording_task(config: dict[str, Any], root: str) -> dict[str, Any]:
     """
     require_same_scenario(config)
     traj, outcome = record_trajectory(config["scenario"], config["seed"], config["max_steps"])
+    return recording_result(config, traj, outcome)
+
+
+def recording_result(config: dict[str, Any], traj: Trajectory, outcome: str) -> dict[str, Any]:
+    """A recording task's record: the trajectory's content hash (so ``--check`` confirms
+    the drive is reproduced bit for bit), how it ended, its steps and distance [m], and
+    the trajectory itself as `trajectory_file`."""
     return {
         "sha256": traj.content_hash(),
         "outcome": outcome,
