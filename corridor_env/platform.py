@@ -242,9 +242,11 @@ class ReplayPlatform:
     stages: tuple[str, ...] = ()
 
     def __init__(self, scans: Sequence[Scan], odom: NDArray[np.float64],
-                 stamps: NDArray[np.float64], *, mount: Pose2D = Pose2D(),
+                 stamps: NDArray[np.float64], *, mount: Pose2D,
                  truth: NDArray[np.float64] | None = None, start: Pose2D | None = None,
                  walls: NDArray[np.float64] | None = None, body: Body | None = None) -> None:
+        if not isinstance(mount, Pose2D):
+            raise ValueError(f"replay mount must be the laser's Pose2D on the robot, got {mount!r}")
         n = len(scans)
         if n < 2:
             raise ValueError(f"a replay needs at least 2 scans, got {n}")

@@ -127,7 +127,11 @@ def test_a_recorded_trajectory_platform_has_truth():
     assert result.loc_error_max_m == pytest.approx(0.0, abs=1e-12)
     assert math.isclose(result.path_length_m, 0.3)
     with pytest.raises(ValueError, match="odom must be"):
-        ReplayPlatform(scans, odom[:3], np.arange(4))
+        ReplayPlatform(scans, odom[:3], np.arange(4), mount=Pose2D())
+    with pytest.raises(ValueError, match="replay mount must be"):
+        ReplayPlatform(scans, odom, np.arange(4) * 0.1, mount=(0.25, 0.0, 0.0))
+    with pytest.raises(TypeError, match="mount"):
+        ReplayPlatform(scans, odom, np.arange(4) * 0.1)  # no silent zero mount
 
 
 def test_command_line_replays_a_log(capsys):
