@@ -52,7 +52,8 @@ from benchmarks.sweep import run_check, run_sweep
 from corridor_env.geometry import Pose2D
 from corridor_env.mapfile import write_map
 from corridor_env.platform import ReplayPlatform
-from hardware.logs import CarmenLog, LaserMessages, Relations, read_carmen, read_relations, scan_of
+from hardware.bags import add_bag_arguments, bag_options, read_log
+from hardware.logs import CarmenLog, LaserMessages, Relations, read_relations, scan_of
 from hardware.platforms import log_mount
 from localizers.map import save_map_picture
 from localizers.mapping import build_map
@@ -109,17 +110,8 @@ def replay_localizer(localizer: localizers.Localizer, laser: LaserMessages, odom
     return tr.estimate, tr.localizer_ok[1:], tr.stage_time[1:, 0], res.refined
 
 
-def _read_log(path: str | Path, bag: dict[str, Any] | None) -> CarmenLog:
-    """A CARMEN log, or a bag read with the options in ``bag`` (`hardware.bags.read_bag`)."""
-    if bag is None:
-        return read_carmen(path)
-    from hardware.bags import read_bag
-
-    return read_bag(path, **bag)
-
-
 def _load(config: dict[str, Any]) -> tuple[CarmenLog, Relations]:
-    log = _read_log(config["log"], config.get("bag"))
+    log = read_log(config["log"], config.get("bag"))
     relations = read_relations(config["relations"])
     scans = config.get("scans")
     if scans is not None:
@@ -217,17 +209,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     source.add_argument("--bag", type=Path, default=None,
                         help="a ROS 1 (*.bag) or ROS 2 (folder; sqlite3 or mcap) bag to replay "
                              "instead (needs --relations); see --scan-topic, --odom-topic")
-    bag = parser.add_argument_group("bag options (with --bag)")
-    bag.add_argument("--scan-topic", default=None, metavar="TOPIC",
-                     help="sensor_msgs/LaserScan topic (default: /scan)")
-    bag.add_argument("--odom-topic", default=None, metavar="TOPIC",
-                     help="nav_msgs/Odometry topic; without it the odometry is taken from TF "
-                          "(/tf: --odom-frame -> --base-frame)")
-    bag.add_argument("--odom-frame", default=None, metavar="FRAME",
-                     help="TF parent frame of the odometry (default: odom)")
-    bag.add_argument("--base-frame", default=None, metavar="FRAME",
-                     help="the robot's TF frame (default: base_link); the laser's mount is "
-                          "the TF from it to the scans' frame_id")
+    add_bag_arguments(parser)
     parser.add_argument("--relations", type=Path, default=None,
                         help="ground-truth relations file (default: the dataset's)")
     parser.add_argument("--localizers", nargs="+", default=None, metavar="SPEC",
@@ -315,7 +297,7 @@ def _check_inputs(log_path: Path, relations_path: Path, bag: dict[str, Any] | No
                   ) -> None:
     """Read the log and the relations once before any work, so that a corrupt or empty
     file fails at once with one line naming it (and the line)."""
-    log = _read_log(log_path, bag)
+    log = read_log(log_path, bag)
     if len(log.laser) < 2:
         raise ValueError(f"--log {log_path}: {len(log.laser)} laser scans; a replay needs 2 or more")
     read_relations(relations_path)
@@ -346,21 +328,6 @@ def data_paths(args: argparse.Namespace) -> tuple[Path, Path, tuple]:
         if not path.is_file() and not (what == "--log" and args.bag is not None):
             raise ValueError(f"{what} {path}: no such file")
     return paths[0], paths[1], rows
-
-
-def bag_options(args: argparse.Namespace) -> dict[str, Any] | None:
-    """`hardware.bags.read_bag`'s options from ``--bag`` and the topic/frame flags (None
-    without ``--bag``; the flags without it are an error)."""
-    given = {k: getattr(args, k) for k in ("scan_topic", "odom_topic", "odom_frame", "base_frame")
-             if getattr(args, k) is not None}
-    if args.bag is None:
-        if given:
-            flag = "--" + next(iter(given)).replace("_", "-")
-            raise ValueError(f"{flag} needs --bag")
-        return None
-    return {"scan_topic": given.get("scan_topic", "/scan"), "odom_topic": given.get("odom_topic"),
-            "odom_frame": given.get("odom_frame", "odom"),
-            "base_frame": given.get("base_frame", "base_link")}
 
 
 def _bag_sha256(path: Path) -> str:

@@ -28,6 +28,7 @@ storage for ``*.mcap``, else sqlite3 (``storage=`` overrides).
 
 from __future__ import annotations
 
+import argparse
 import math
 import os
 from collections.abc import Mapping
@@ -45,10 +46,11 @@ from hardware.logs import (
     OdomMessages,
     Param,
     block_geometry,
+    read_carmen,
     rep117_ranges,
 )
 
-__all__ = ["read_bag", "write_bag", "write_episode_bag", "widen_float32", "bag_kind", "BagError", "MOUNT_PARAMS_FRONT",
+__all__ = ["add_bag_arguments", "bag_options", "read_log", "read_bag", "write_bag", "write_episode_bag", "widen_float32", "bag_kind", "BagError", "MOUNT_PARAMS_FRONT",
            "stamp_to_time", "yaw_of", "LASERSCAN", "ODOMETRY", "TFMESSAGE", "POSESTAMPED"]
 
 LASERSCAN = "sensor_msgs/msg/LaserScan"
@@ -93,6 +95,43 @@ def yaw_of(q: Any) -> float:
 
 
 # -- reading ------------------------------------------------------------------------------
+
+
+def add_bag_arguments(parser: argparse.ArgumentParser) -> None:
+    """The command-line flags of `read_bag`'s options (for a ``--bag`` source)."""
+    bag = parser.add_argument_group("bag options (with --bag)")
+    bag.add_argument("--scan-topic", default=None, metavar="TOPIC",
+                     help="sensor_msgs/LaserScan topic (default: /scan)")
+    bag.add_argument("--odom-topic", default=None, metavar="TOPIC",
+                     help="nav_msgs/Odometry topic; without it the odometry is taken from TF "
+                          "(/tf: --odom-frame -> --base-frame)")
+    bag.add_argument("--odom-frame", default=None, metavar="FRAME",
+                     help="TF parent frame of the odometry (default: odom)")
+    bag.add_argument("--base-frame", default=None, metavar="FRAME",
+                     help="the robot's TF frame (default: base_link); the laser's mount is "
+                          "the TF from it to the scans' frame_id")
+
+
+def bag_options(args: argparse.Namespace) -> dict[str, Any] | None:
+    """`read_bag`'s options from ``args.bag`` and the `add_bag_arguments` flags (None
+    without ``--bag``; a flag without it is a ValueError naming the flag)."""
+    given = {k: getattr(args, k) for k in ("scan_topic", "odom_topic", "odom_frame", "base_frame")
+             if getattr(args, k) is not None}
+    if args.bag is None:
+        if given:
+            flag = "--" + next(iter(given)).replace("_", "-")
+            raise ValueError(f"{flag} needs --bag")
+        return None
+    return {"scan_topic": given.get("scan_topic", "/scan"), "odom_topic": given.get("odom_topic"),
+            "odom_frame": given.get("odom_frame", "odom"),
+            "base_frame": given.get("base_frame", "base_link")}
+
+
+def read_log(path: str | os.PathLike[str], bag: Mapping[str, Any] | None = None) -> CarmenLog:
+    """A CARMEN log (``bag`` None), or a bag read with `read_bag`'s options ``bag``."""
+    if bag is None:
+        return read_carmen(path)
+    return read_bag(path, **bag)
 
 
 def _reader_path(path: Path) -> Path:

@@ -1,9 +1,14 @@
-"""Build a ROS ``map_server`` map from a recorded log: ``python -m localizers.map``.
+"""Build a ROS ``map_server`` map from a recorded log or bag: ``python -m localizers.map``.
 
     python -m localizers.map --log intel.clf --out maps/intel [--localizer icp_graph]
         [--resolution 0.05] [--format pgm|png] [--overwrite]
+    python -m localizers.map --bag run.bag --out maps/run [--scan-topic /scan]
+        [--odom-topic /odom | --odom-frame odom --base-frame base_link] ...
 
-The log is replayed through the localizer (open loop, as `benchmarks real` does); a SLAM
+A ROS 1 or ROS 2 bag is read as `benchmarks real --bag` reads it (`hardware.bags`: the
+same flags and `hardware.bags.read_log`): scans from ``--scan-topic``, odometry from
+``--odom-topic`` or, without it, the TF ``--odom-frame`` -> ``--base-frame``, and the
+laser's mount from the TF to the scans' frame. The log is replayed through the localizer (open loop, as `benchmarks real` does); a SLAM
 method's final trajectory (``revises_past``), else its online estimates, places the scans
 into a log-odds occupancy grid (`localizers.mapping`), written as ``DIR/map.yaml`` +
 ``DIR/map.pgm`` (`corridor_env.mapfile.write_map`) with a picture of the map and the
@@ -13,7 +18,9 @@ trajectory, ``DIR/map_picture.png`` (when matplotlib is installed).
 from __future__ import annotations
 
 import argparse
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy.ndimage import minimum_filter
@@ -21,6 +28,7 @@ from scipy.ndimage import minimum_filter
 import localizers
 from corridor_env.cli import ArgumentParser, add_version, existing_file, localizer_name, run_cli
 from corridor_env.mapfile import OccupancyGrid, write_map
+from hardware.bags import add_bag_arguments, bag_options
 from localizers.mapping import MappingParams, build_map
 
 __all__ = ["build_parser", "main", "map_from_log", "save_map_picture"]
@@ -30,15 +38,20 @@ _PICTURE_PIXELS = 1200
 
 
 def map_from_log(log_path: Path, localizer: str = "icp_graph",
-                 params: MappingParams | None = None) -> tuple[OccupancyGrid, np.ndarray]:
-    """The occupancy grid of a CARMEN log and the trajectory (N, 3) that built it
-    (``params``: the defaults of `MappingParams` when None)."""
+                 params: MappingParams | None = None, bag: Mapping[str, Any] | None = None,
+                 ) -> tuple[OccupancyGrid, np.ndarray]:
+    """The occupancy grid of a CARMEN log, or of a bag read with `hardware.bags.read_bag`'s
+    options ``bag``, and the trajectory (N, 3) that built it (``params``: the defaults of
+    `MappingParams` when None)."""
     from corridor_env.loop import run_on  # lazy: the loop imports the planners
     from corridor_env.platform import ReplayPlatform
-    from hardware.logs import read_carmen, scan_of
+    from hardware.bags import read_log
+    from hardware.logs import scan_of
     from hardware.platforms import log_mount
 
-    log = read_carmen(log_path)
+    log = read_log(log_path, bag)
+    if len(log.laser) < 2:
+        raise ValueError(f"{log_path}: {len(log.laser)} laser scans; a map needs 2 or more")
     laser = log.laser
     mount = log_mount(log)
     scans = [scan_of(laser, i) for i in range(len(laser))]
@@ -77,13 +90,26 @@ def save_map_picture(grid: OccupancyGrid, path: Path, trajectory: np.ndarray | N
     return path
 
 
+def existing_bag(text: str) -> Path:
+    """The path of an existing bag: a ROS 1 file or a ROS 2 folder (or a file in one)."""
+    path = Path(text)
+    if not path.exists():
+        raise argparse.ArgumentTypeError(f"{text}: no such bag")
+    return path
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command line's parser."""
     parser = ArgumentParser(prog="python -m localizers.map",
                             description="Build a ROS map_server map (YAML + image) from a "
-                                        "CARMEN log replayed through a localizer.")
+                                        "CARMEN log or a ROS bag replayed through a "
+                                        "localizer.")
     add_version(parser)
-    parser.add_argument("--log", type=existing_file, required=True, help="CARMEN log (.clf)")
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--log", type=existing_file, default=None, help="CARMEN log (.clf)")
+    source.add_argument("--bag", type=existing_bag, default=None,
+                        help="a ROS 1 (*.bag) or ROS 2 (folder; sqlite3 or mcap) bag")
+    add_bag_arguments(parser)
     parser.add_argument("--out", type=Path, required=True,
                         help="output folder (map.yaml, map.pgm/png, map_picture.png)")
     parser.add_argument("--localizer", type=localizer_name, default="icp_graph",
@@ -102,6 +128,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
 
     def work() -> int:
+        bag = bag_options(args)
+        source = args.log if bag is None else args.bag
         params = MappingParams(resolution_m=args.resolution)
         yaml_path = args.out / "map.yaml"
         picture = args.out / "map_picture.png"
@@ -109,11 +137,11 @@ def main(argv: list[str] | None = None) -> int:
             for p in (yaml_path, yaml_path.with_suffix("." + args.format), picture):
                 if p.exists():
                     raise FileExistsError(f"{p} exists (pass --overwrite to replace it)")
-        grid, poses = map_from_log(args.log, args.localizer, params)
+        grid, poses = map_from_log(source, args.localizer, params, bag)
         written = write_map(grid, yaml_path, image_format=args.format, overwrite=args.overwrite)
         print(f"map {grid.width} x {grid.height} cells of {grid.resolution} m: {written}")
         try:
-            print(f"picture: {save_map_picture(grid, picture, poses, args.log.name)}")
+            print(f"picture: {save_map_picture(grid, picture, poses, source.name)}")
         except ImportError:
             print("matplotlib not installed: no map picture")
         return 0

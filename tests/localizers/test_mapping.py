@@ -101,3 +101,100 @@ def test_map_command_line_on_the_intel_excerpt(tmp_path, capsys):
     assert (out / "map_picture.png").stat().st_size > 0
     assert map_cli.main(["--log", str(DATA / "intel_excerpt.clf"), "--out", str(out)]) == 2
     assert "exists" in capsys.readouterr().err
+
+
+def _room_bag(path: Path) -> None:
+    """A ROS 2 bag of a robot driving through the square room of `_box_scan`: 360-beam
+    scans on /laser (frame laser_link, 0.1 m ahead of base_footprint on /tf_static),
+    odometry on /wheel_odom and as TF odom -> base_footprint, written with rosbags."""
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    T = ts.types
+    Vec, Quat = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"]
+
+    def header(t: float, frame: str):
+        return T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](
+            sec=int(t), nanosec=int(round((t - int(t)) * 1e9))), frame_id=frame)
+
+    def quat(yaw: float):
+        return Quat(x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2))
+
+    def tf(t: float, parent: str, child: str, x: float, y: float, yaw: float):
+        return T["tf2_msgs/msg/TFMessage"](transforms=[T["geometry_msgs/msg/TransformStamped"](
+            header=header(t, parent), child_frame_id=child,
+            transform=T["geometry_msgs/msg/Transform"](translation=Vec(x=x, y=y, z=0.2),
+                                                       rotation=quat(yaw)))])
+
+    t0, cov = 1_700_000_000.0, np.zeros(36)
+    with Writer(path, version=9) as w:
+        scan_c = w.add_connection("/laser", "sensor_msgs/msg/LaserScan", typestore=ts)
+        odom_c = w.add_connection("/wheel_odom", "nav_msgs/msg/Odometry", typestore=ts)
+        tf_c = w.add_connection("/tf", "tf2_msgs/msg/TFMessage", typestore=ts)
+        static_c = w.add_connection("/tf_static", "tf2_msgs/msg/TFMessage", typestore=ts)
+        w.write(static_c, int(t0 * 1e9), ts.serialize_cdr(
+            tf(t0, "base_footprint", "laser_link", 0.1, 0.0, 0.0), "tf2_msgs/msg/TFMessage"))
+        for k in range(30):  # 0.05 m and 0.03 rad per scan at 10 Hz
+            t = t0 + 0.1 * k
+            robot = Pose2D(-0.8 + 0.05 * k, 0.2, 0.03 * k)
+            nanos = int(t * 1e9)
+            odom = T["nav_msgs/msg/Odometry"](
+                header=header(t, "odom"), child_frame_id="base_footprint",
+                pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=T["geometry_msgs/msg/Pose"](
+                    position=T["geometry_msgs/msg/Point"](x=robot.x, y=robot.y, z=0.0),
+                    orientation=quat(robot.theta)), covariance=cov),
+                twist=T["geometry_msgs/msg/TwistWithCovariance"](
+                    twist=T["geometry_msgs/msg/Twist"](linear=Vec(x=0.5, y=0.0, z=0.0),
+                                                      angular=Vec(x=0.0, y=0.0, z=0.3)),
+                    covariance=cov))
+            w.write(odom_c, nanos, ts.serialize_cdr(odom, "nav_msgs/msg/Odometry"))
+            w.write(tf_c, nanos, ts.serialize_cdr(
+                tf(t, "odom", "base_footprint", robot.x, robot.y, robot.theta),
+                "tf2_msgs/msg/TFMessage"))
+            truth = _box_scan(robot.compose(Pose2D(0.1, 0.0, 0.0)))
+            w.write(scan_c, nanos + 1000, ts.serialize_cdr(T["sensor_msgs/msg/LaserScan"](
+                header=header(t, "laser_link"), angle_min=truth.angle_min,
+                angle_max=truth.angle_min + 359 * truth.angle_increment,
+                angle_increment=truth.angle_increment, time_increment=0.0, scan_time=0.1,
+                range_min=0.05, range_max=30.0, ranges=truth.ranges.astype(np.float32),
+                intensities=np.zeros(0, dtype=np.float32)), "sensor_msgs/msg/LaserScan"))
+
+
+@pytest.mark.parametrize("odometry", [["--odom-topic", "/wheel_odom"],
+                                      ["--odom-frame", "odom", "--base-frame", "base_footprint",
+                                       "--localizer", "odometry"]])
+def test_map_command_line_on_a_bag(tmp_path, capsys, odometry):
+    bag = tmp_path / "room"
+    _room_bag(bag)
+    out = tmp_path / "map"
+    args = ["--bag", str(bag), "--scan-topic", "/laser", *odometry, "--out", str(out)]
+    if "--base-frame" not in odometry:
+        args += ["--base-frame", "base_footprint"]  # where the laser's mount hangs
+    assert map_cli.main(args) == 0
+    assert "map.yaml" in capsys.readouterr().out
+    meta, pixels = _read_map_server(out / "map.yaml")
+    ox, oy, _ = meta["origin"]
+    res = meta["resolution"]
+
+    def occupancy(x: float, y: float) -> float:
+        col = int((x - ox) / res)
+        row = pixels.shape[0] - 1 - int((y - oy) / res)
+        return (255 - pixels[row, col]) / 255.0
+
+    # the walls (the returns lie on the cell border: either cell there may hold them)
+    for x, y in ((2.0, 0.7), (-2.0, -1.1), (0.4, 2.0), (-1.3, -2.0)):
+        nx, ny = 0.02 * (abs(x) == 2.0), 0.02 * (abs(y) == 2.0)
+        assert max(occupancy(x - nx, y - ny), occupancy(x + nx, y + ny)) > 0.65, (x, y)
+    for x, y in ((0.0, 0.0), (1.2, -1.0), (-1.5, 1.5)):
+        assert occupancy(x, y) < 0.25, (x, y)
+
+
+def test_map_command_line_bag_flags_need_a_bag(tmp_path, capsys):
+    args = ["--log", str(DATA / "intel_excerpt.clf"), "--scan-topic", "/laser", "--out",
+            str(tmp_path / "m")]
+    assert map_cli.main(args) == 2
+    assert "--scan-topic needs --bag" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as stop:  # the parser's one line, before any work
+        map_cli.main(["--bag", str(tmp_path / "missing"), "--out", str(tmp_path)])
+    assert stop.value.code == 2 and "no such bag" in capsys.readouterr().err
