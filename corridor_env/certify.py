@@ -38,7 +38,7 @@ import shapely.ops
 from shapely.geometry import LineString, Point, box
 from shapely.geometry.base import BaseGeometry
 
-__all__ = ["Certificate", "certify", "eroded", "DEFAULT_TURNING_RADIUS", "DEFAULT_HALF_WIDTH",
+__all__ = ["Certificate", "certify", "eroded", "straight_drive", "DEFAULT_TURNING_RADIUS", "DEFAULT_HALF_WIDTH",
            "MAX_REDRAWS"]
 
 DEFAULT_TURNING_RADIUS = math.hypot(0.6, 0.5) / 2.0
@@ -70,6 +70,11 @@ class Certificate:
 def eroded(free_space: BaseGeometry, radius: float) -> BaseGeometry:
     """The points of ``free_space`` at least ``radius`` [m] from its boundary."""
     return free_space.buffer(-radius, quad_segs=4)
+
+
+def straight_drive(free_space: BaseGeometry, half_width: float) -> BaseGeometry:
+    """Where the robot's centre may drive straight: ``half_width`` [m] from the walls."""
+    return free_space.buffer(-half_width + _EPS, quad_segs=4)
 
 
 def _components(region: BaseGeometry) -> list[BaseGeometry]:
@@ -110,16 +115,18 @@ def _positions(mover: _Mover) -> np.ndarray:
 def certify(free_space: BaseGeometry, start: tuple[float, float], goal: tuple[float, float],
             movers: Sequence[_Mover] = (), turning_radius: float = DEFAULT_TURNING_RADIUS,
             half_width: float = DEFAULT_HALF_WIDTH,
-            eroded_space: BaseGeometry | None = None) -> Certificate:
+            eroded_space: BaseGeometry | None = None,
+            corridor_space: BaseGeometry | None = None) -> Certificate:
     """Whether the robot can get from ``start`` to ``goal`` in ``free_space`` (shapely,
     the true map with this draw's obstacles) past the ``movers``; see the module
-    docstring. ``eroded_space``: ``eroded(free_space, turning_radius)`` if the caller has
-    it already."""
+    docstring. ``eroded_space``: ``eroded(free_space, turning_radius)`` and
+    ``corridor_space``: ``straight_drive(free_space, half_width)``, if the caller has them
+    already (a scenario keeps those of its static map: they are the same every episode)."""
     if not (turning_radius > 0 and half_width > 0):
         raise ValueError(f"turning_radius and half_width must be > 0 m, got {turning_radius}, "
                          f"{half_width}")
     region = eroded(free_space, turning_radius) if eroded_space is None else eroded_space
-    corridor = free_space.buffer(-half_width + _EPS, quad_segs=4)
+    corridor = straight_drive(free_space, half_width) if corridor_space is None else corridor_space
     a, b = Point(start), Point(goal)
     if not _connected(region, corridor, a, b):
         return Certificate(False, f"no path keeps {turning_radius:.3f} m (the robot's turning "

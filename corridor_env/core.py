@@ -9,13 +9,15 @@ the observation.
 
 Robot k draws every random number from its own generator ``rngs[k]`` in a fixed order,
 whatever N is: on reset the layout (`Scenario.sample`, redrawn until the robot's box is
-clear of the walls), the wheel errors, each simulated laser's offsets; on each step one
-call of standard normals (two for wheel slip, then each laser's beam noise) and one of
-uniforms (each laser's mixed pixels, weak echoes, dazzle); then the other lasers'
-``measure``. These are the draws, in the order, of the env before the core (the
-platform tests' recorded episodes check it). Every stage computes robot k's numbers element by element from robot k's
-inputs (numba kernels over the robots), so robot k of N is the same, bit for bit, as a
-robot alone with the same generator (tested). Worlds may share their static grid (same
+clear of the walls), the wheel errors, each simulated laser's offsets and the seed of its
+noise stream (`corridor_env.noise`); on each step, from that stream, the standard normals
+(two for wheel slip, then each laser's beam noise) and the uniforms (each laser's mixed
+pixels, weak echoes, dazzle); then the other lasers' ``measure`` draw from ``rngs[k]``.
+The per-step numbers come from the stream, not from ``rngs[k]``, for speed (one numba
+call per block of robots instead of a numpy call per robot; profiled, see
+`corridor_env.noise`). Every stage computes robot k's numbers element by element from
+robot k's inputs (numba kernels over the robots), so robot k of N is the same, bit for
+bit, as a robot alone with the same generator (tested). Worlds may share their static grid (same
 scenario, no random obstacles); people, layouts and generators are never shared.
 """
 
@@ -32,6 +34,7 @@ from corridor_env.config import OdometryConfig, RewardConfig, RobotConfig
 from corridor_env.geometry import Pose2D, Scan
 from corridor_env.laser_source import LaserSource
 from corridor_env.lms200_model import SimulatedLMS200
+from corridor_env.noise import fill, stream_seed
 from corridor_env.odometry import Odometry, WheelErrors, wrap
 from corridor_env.physics import box_touches, drive, wheel_speeds
 from corridor_env.raycast import SegmentGrid, cast_rays
@@ -65,6 +68,7 @@ class Core:
         self.dt = dt
         self.everyone = np.arange(n, dtype=np.int64)
         self.rngs: list[np.random.Generator | None] = [None] * n
+        self.streams = np.zeros(n, dtype=np.uint64)  # per-step noise (`corridor_env.noise`)
         self.scenarios: list[Scenario | None] = [None] * n
         self.worlds: list[World | None] = [None] * n
         self.layouts: list[Layout | None] = [None] * n
@@ -155,6 +159,7 @@ class Core:
         self.track[k] = self.robot_config.track_width * errors.track_scale
         for j, las in self._sim:
             self.bias[j][k] = las.draw_bias(rng)
+        self.streams[k] = stream_seed(rng)
         s = layout.start
         self.x[k], self.y[k], self.angle[k] = s.x, s.y, s.theta
         self.start[k] = (s.x, s.y, s.theta)
@@ -180,25 +185,16 @@ class Core:
         return self._groups
 
     # -- stepping ----------------------------------------------------------------------
-    def draw(self, stepping: Any, resetting: Any, lo: int = 0) -> None:
-        """Each robot's random numbers of this step from its own generator, for the block of
-        robots from ``lo``: the robots ``stepping`` draw wheel slip and their lasers'
-        numbers, those just reset (``resetting``) only their lasers' numbers."""
-        normals, uniforms, rngs = self.normals, self.uniforms, self.rngs
-        slip = self._slip
-        width, uwidth = normals.shape[1], uniforms.shape[1]
-        for k in stepping:
-            rng = rngs[k]
-            if width:
-                rng.standard_normal(out=normals[k - lo])
-            if uwidth:
-                rng.random(out=uniforms[k - lo])
-        for k in resetting:
-            rng = rngs[k]
-            if width > slip:
-                rng.standard_normal(out=normals[k - lo, slip:])
-            if uwidth:
-                rng.random(out=uniforms[k - lo])
+    def draw(self, stepping: NDArray[np.int64], resetting: NDArray[np.int64],
+             lo: int = 0) -> None:
+        """Each robot's random numbers of this step from its own noise stream, for the
+        block of robots from ``lo``: the robots ``stepping`` draw wheel slip and their
+        lasers' numbers, those just reset (``resetting``) only their lasers' numbers."""
+        if self.normals.shape[1] or self.uniforms.shape[1]:
+            if stepping.size:
+                fill(self.streams, stepping, lo, self.normals, 0, self.uniforms)
+            if resetting.size:
+                fill(self.streams, resetting, lo, self.normals, self._slip, self.uniforms)
 
     def step(self, actions: NDArray[np.float64], rows: NDArray[np.int64], lo: int = 0) -> None:
         """Move robots ``rows`` (of the block from ``lo``) for one control step with wheel

@@ -26,6 +26,7 @@ __all__ = ["CorridorEnv", "RewardConfig", "RESET_OPTIONS", "POSITION_BOUND", "ST
 
 RESET_OPTIONS = ("scenario", "start", "goal")
 _FIRST = np.zeros(1, dtype=np.int64)
+_NONE = np.zeros(0, dtype=np.int64)
 
 
 def reset_pose(value: Any, what: str) -> Pose2D:
@@ -186,7 +187,7 @@ class CorridorEnv(gymnasium.Env):
         core = self.core
         core.rngs[0] = self.np_random
         core.reset_robot(0, self.scenario, start, options.get("goal"))
-        core.draw((), (0,))
+        core.draw(_NONE, _FIRST)
         out = core.outputs()
         core.observe(out)
         obs, info = self._one(out[0], out[1])
@@ -211,7 +212,7 @@ class CorridorEnv(gymnasium.Env):
         a = self._check_action(action)
         core = self.core
         core.rngs[0] = self.np_random
-        core.draw((0,), ())
+        core.draw(_FIRST, _NONE)
         core.step(a, _FIRST)
         out = core.outputs()
         core.observe(out)

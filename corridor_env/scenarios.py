@@ -183,39 +183,48 @@ class Scenario:
         ``Layout.redraws``), and after ``certify.MAX_REDRAWS`` of them (or at once, when
         nothing is drawn) a ``ValueError`` names the scenario file and the reason.
         """
-        region = self._eroded(turning_radius) if check else None
+        region, corridor = self._static(turning_radius, half_width) if check else (None, None)
         for redraws in range(certify.MAX_REDRAWS + 1):
-            layout = self._draw(rng, start, goal)
+            layout = self._draw(rng, start, goal, check, redraws)
             if not check:
                 return layout
             free = layout.free_space
-            space = region if not layout.obstacles else region.difference(
-                shapely.unary_union(layout.obstacles).buffer(turning_radius, quad_segs=4))
-            verdict = certify.certify(free, (layout.start.x, layout.start.y), layout.goal,
-                                      layout.movers, turning_radius, half_width, space)
+            if layout.obstacles:
+                space = region.difference(
+                    shapely.unary_union(layout.obstacles).buffer(turning_radius, quad_segs=4))
+                verdict = certify.certify(free, (layout.start.x, layout.start.y), layout.goal,
+                                          layout.movers, turning_radius, half_width, space)
+            else:  # the nominal map: its eroded spaces are this scenario's, every episode
+                verdict = certify.certify(free, (layout.start.x, layout.start.y), layout.goal,
+                                          layout.movers, turning_radius, half_width, region,
+                                          corridor)
             if verdict.solvable:
-                return dataclasses.replace(layout, certified=True, redraws=redraws)
+                return layout
             if rng is None:
                 break
         tries = 1 if rng is None else certify.MAX_REDRAWS + 1
         raise ValueError(f"{self.source}: no solvable episode in {tries} draw(s): "
                          f"{verdict.reason}")
 
-    def _eroded(self, radius: float) -> BaseGeometry:
-        """The nominal free space eroded by ``radius`` [m], computed once per radius."""
-        cache = self.__dict__.setdefault("_eroded_cache", {})
-        if radius not in cache:
-            cache[radius] = certify.eroded(self.free_space, radius)
-        return cache[radius]
+    def _static(self, radius: float, half_width: float) -> tuple[BaseGeometry, BaseGeometry]:
+        """The nominal free space eroded by ``radius`` [m] and by ``half_width`` [m]
+        (`certify.eroded`, `certify.straight_drive`), computed once per value: a reset's
+        certification reuses them (profiled: the buffers were most of a reset)."""
+        cache = self.__dict__.setdefault("_static_cache", {})
+        if (radius, half_width) not in cache:
+            cache[(radius, half_width)] = (certify.eroded(self.free_space, radius),
+                                           certify.straight_drive(self.free_space, half_width))
+        return cache[(radius, half_width)]
 
     def _draw(self, rng: np.random.Generator | None, start: Pose2D | None,
-              goal: Sequence[float] | None) -> Layout:
-        """One uncertified draw of start, goal, random boxes and movers' phases."""
+              goal: Sequence[float] | None, certified: bool = False, redraws: int = 0) -> Layout:
+        """One draw of start, goal, random boxes and movers' phases (labelled
+        ``certified`` after ``redraws``: `sample` keeps it only once it is certified)."""
         start = self.draw_start(rng) if start is None else start
         goal = self.draw_goal(rng) if goal is None else _point(goal, "goal")
         free = self.free_space
         for what, (x, y) in (("start", (start.x, start.y)), ("goal", goal)):
-            if not free.contains(Point(x, y)):
+            if not shapely.contains_xy(free, x, y):  # as contains(Point), without the Point
                 raise ValueError(f"scenario {self.name!r}: {what} ({x:.3f}, {y:.3f}) is not in free space")
         obstacles: list[Polygon] = []
         if rng is not None and self.random_obstacles is not None:
@@ -229,7 +238,7 @@ class Scenario:
             for m in self.movers
         )
         walls = self.walls if not obstacles else _boundary(free)  # a map's walls: its occupied cells
-        return Layout(free, walls, start, goal, movers, tuple(obstacles))
+        return Layout(free, walls, start, goal, movers, tuple(obstacles), certified, redraws)
 
 
 def wall_segments(walls: BaseGeometry) -> np.ndarray:

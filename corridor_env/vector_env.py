@@ -37,7 +37,7 @@ from corridor_env.world import World
 
 __all__ = ["CorridorVectorEnv"]
 
-
+_NONE = np.zeros(0, dtype=np.int64)
 
 class CorridorVectorEnv(VectorEnv):
     """``num_envs`` independent corridor robots (see the module docstring).
@@ -159,7 +159,7 @@ class CorridorVectorEnv(VectorEnv):
         out = core.outputs()
         for lo in range(0, n, core.block):
             hi = min(lo + core.block, n)
-            core.draw((), [k for k in rows.tolist() if lo <= k < hi], lo)
+            core.draw(_NONE, rows[(rows >= lo) & (rows < hi)], lo)
             core.observe(out, lo, hi)
         return out[0], self._info(out[1])
 
@@ -189,7 +189,7 @@ class CorridorVectorEnv(VectorEnv):
             hi = min(lo + core.block, self.num_envs)
             block = moving[lo:hi]
             rows = core.everyone[lo:hi] if block.all() else lo + np.flatnonzero(block)
-            core.draw(rows.tolist(), (lo + np.flatnonzero(~block)).tolist(), lo)
+            core.draw(rows, lo + np.flatnonzero(~block), lo)
             if rows.size:
                 core.step(a[rows], rows, lo)
             core.observe(out, lo, hi)

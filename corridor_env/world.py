@@ -13,6 +13,7 @@ hardware emulator uses this class too.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
 
@@ -62,6 +63,25 @@ def _walk(path, start, cum, total, walked, size, centers, segments):
             segments[r, 3] = cy[(k + 1) % 4]
 
 
+@functools.lru_cache(maxsize=64)
+def _routes(movers: tuple[tuple[Any, float, float], ...]) -> tuple[NDArray[Any], ...]:
+    """The movers' (path, speed, size) as the arrays `_walk` reads (read-only, shared by
+    every world with these routes: a reset builds them once per scenario, not per episode):
+    path vertices, each path's first vertex, cumulative lengths, total lengths, speeds,
+    sizes."""
+    paths = [np.asarray(path, dtype=np.float64).reshape(-1, 2) for path, _, _ in movers]
+    cum = [np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))]) for p in paths]
+    arrays = (np.vstack(paths) if paths else np.zeros((0, 2)),
+              np.cumsum([0] + [len(p) for p in paths]).astype(np.int64),
+              np.concatenate(cum) if cum else np.zeros(0),
+              np.array([c[-1] for c in cum], dtype=np.float64),
+              np.array([speed for _, speed, _ in movers], dtype=np.float64),
+              np.array([size for _, _, size in movers], dtype=np.float64))
+    for a in arrays:
+        a.flags.writeable = False
+    return arrays
+
+
 class World:
     """Walls, obstacles and movers of one episode.
 
@@ -81,14 +101,9 @@ class World:
         self.segments = self.grid.segments
         movers = layout.movers
         k = len(movers)
-        paths = [np.asarray(m.path, dtype=np.float64).reshape(-1, 2) for m in movers]
-        self._path = np.vstack(paths) if paths else np.zeros((0, 2))
-        self._path_start = np.cumsum([0] + [len(p) for p in paths]).astype(np.int64)
-        cum = [np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))]) for p in paths]
-        self._cum = np.concatenate(cum) if cum else np.zeros(0)
-        self._total = np.array([c[-1] for c in cum], dtype=np.float64)
-        self._speed = np.array([m.speed for m in movers], dtype=np.float64)
-        self.mover_sizes = np.array([m.size for m in movers], dtype=np.float64)
+        (self._path, self._path_start, self._cum, self._total, self._speed,
+         self.mover_sizes) = _routes(tuple((tuple(map(tuple, m.path)), m.speed, m.size)
+                                     for m in movers))
         self._walked = np.array([float(m.phase or 0.0) for m in movers], dtype=np.float64)
         self._centers = np.zeros((k, 2))
         self._moving = np.zeros((4 * k, 4))

@@ -20,23 +20,28 @@ FIELDS = ("time", "true_pose", "estimate", "odometry", "localizer_ok", "ranges",
 # drove a Platform (commit 4164939), taken with `_digest` below. Floats are rounded to
 # 1e-6 so that a last-bit difference of a vector math routine on another CPU cannot flip
 # a digest; on the recording machine the exact float64 bytes matched as well.
+# Re-recorded when the per-step noise (wheel slip, beam noise) moved from numpy draws on
+# the env's np_random to each robot's stream in `corridor_env.noise` (issue 11, speed):
+# same distributions, other numbers, so other digests; the outcomes and step counts
+# stayed (time limit 60, time limit 120, reached in 148 steps (was 144), time limit 150,
+# time limit 80). The platform's equivalence with the loop was checked on the old digests.
 # split_merge runs with fuse=False: the recording predates the fused profile's odometry
 # fusion (issue 9), and fuse=False is the earlier estimator.
 LASER_FIRST = dict(localizer_params={"fuse": False})
 RECORDED = [
     (dict(**SHORT, localizer="split_merge", planner="potential_field", seed=3, max_steps=60,
           **LASER_FIRST),
-     "500e100449a52fd6cb8a1cce4eff89284c1b0e001a7a710e452e51a3af1cc641"),
+     "164fea72b539c5c7bbc6d60d527c21a9b6b12124ae21e3534ffaca549cb8bbb9"),
     (dict(scenario="l_turn", localizer="odometry", planner="wavefront", seed=1, max_steps=120),
-     "a69f4db6afdc7b2d2f205ce3382ea996f29dbf9957b4f855b91b8a9be4d70837"),
+     "ed0b25f9791bae50004904dff9f6a91e0d7b51271a3f03ac671f65ae57d7f687"),
     (dict(**SHORT, localizer="split_merge", planner="potential_field", seed=3, **LASER_FIRST),
-     "5ee82e019130a79234332dbf9b859b3b45a1a3d09089c9f23eb1ca4da952cbca"),
+     "7e8f749ad379c75515f80a87c64bd7997e2c10dc099ac840847b985c8815b689"),
     (dict(scenario="u_trap", localizer="ground_truth", planner="wavefront", seed=0, max_steps=150),
-     "1138ac1c35a085d0680e876fa21a6efeaa5133df50d26bcb66e5f4abfe13ffd9"),
+     "0279df09cc867fe6dda0da150da16ea46e3d028561c9d0e51394e4003dfdc8d3"),
     # one scanner: the recording predates cluttered's rear LMS 200 (issue 14)
     (dict(scenario="cluttered", localizer="odometry", planner="potential_field", seed=7,
           max_steps=80, env_kwargs={"laser": [None]}),
-     "2a313630adbdf584c01787c21293d2f410d120ef8b4ad94b707bbf2258ddcecf"),
+     "ec5ff3b6f3b157c094ebf149a784640b18da828718252316bc15f085f9d79c1d"),
 ]
 
 
