@@ -5,19 +5,32 @@ a motion model whose standard deviations grow with the motion (`odometry_covaria
 error sources the thesis lists in 2.1 (encoder resolution, unequal wheel diameters, the
 wheels' contact points, slip) all act per metre travelled and per radian turned. The laser
 estimate comes with an information matrix (`line_information`), which may be singular:
-parallel walls fix neither the along-wall translation nor anything else along it. The two
-are combined in information form (`fuse`): ``I = I_odom + I_laser``,
-``x = I^-1 (I_odom x_odom + I_laser x_laser)``, so a direction the laser does not see keeps
-the odometry's value. A chi-square test of the two against each other (the minimum of the
-summed squared Mahalanobis distances, with as many degrees of freedom as the laser fixes)
-rejects a laser estimate that is inconsistent with the odometry, which is then used alone.
+parallel walls fix neither the along-wall translation nor anything else along it.
+
+`fuse` is a Kalman update of the odometry increment by the laser's, made only in the
+directions the laser observes: the eigenvectors of its information with a non-zero
+eigenvalue. Along a bare corridor the laser's along-wall value is whatever its solver
+started from, not a measurement, so it is neither fused nor counted in the test. The
+innovation (laser minus odometry in those directions) is tested against its own
+covariance ``H P_odom H^T + R`` (chi-square with as many degrees of freedom as directions);
+a laser estimate that fails is a wrong association and the odometry is used alone.
+
+``R`` is the laser's stated covariance times a factor per kind of direction (translation,
+rotation) that `NoiseScale` estimates from the log's own innovations: the stated
+information assumes independent, unbiased range errors and is optimistic when the scans
+are not (a wall's beams move between scans, the scan is taken while the robot moves). The
+factor is the median of the recent innovations' implied variance ratio against the
+chi-square(1) median, and never below 1, so a laser that is noisier than it claims is
+weighed, and gated, by what it shows; a wrong match does not move a median.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -27,9 +40,9 @@ from corridor_env.config import require_range
 from corridor_env.geometry import Pose2D, wrap_angle
 from localizers.features.segment import LineSegment
 
-__all__ = ["FusionParams", "FusionResult", "fuse", "laser_covariance", "line_information",
-           "odometry_covariance",
-           "propagate", "segment_rms", "UNSEEN_VARIANCE"]
+__all__ = ["FusionParams", "FusionResult", "NoiseScale", "fuse", "laser_covariance",
+           "line_information", "odometry_covariance", "propagate", "segment_rms",
+           "UNSEEN_VARIANCE"]
 
 UNSEEN_VARIANCE = 1e6
 """Variance [m^2, rad^2] given to a direction nothing has measured (no odometry, no wall)."""
@@ -45,23 +58,29 @@ class FusionParams:
     odometry only where the laser fixes nothing). ``odom_noise``: the motion model's
     standard deviations ``(m per m travelled, m per rad turned, rad per rad turned, rad per
     m travelled)``; ``odom_floor``: ``(m, rad)`` added in quadrature (a stationary robot's
-    encoders are not exact either). The defaults are the customary 10 % of the motion, 2 cm
-    per radian and 0.02 rad (1.1 deg) per metre: a generic indoor differential drive, not a
-    fit to any log. ``range_sigma`` [m]: the smallest scatter of a line's points taken
+    encoders are not exact either). The defaults, 5 % of the distance, 2 cm per radian,
+    5 % of the turn and 0.05 rad (2.9 deg) per metre, are a generic indoor differential
+    drive, not a fit to any log. The odometry's covariance is what the laser is tested
+    against, so a wide one lets wrong matches through (0.1 rad/rad and 0.14 rad/m passed a
+    laser turn of 11 deg against the odometry's 19 deg, a two-line match during a fast
+    turn); one that is too tight is safe, since `NoiseScale` then widens the laser's share
+    of the test and lowers its weight. ``range_sigma`` [m]: the smallest scatter of a line's points taken
     from its fit, the LMS 200's statistical range error (datasheet: 5 mm, 1 sigma).
     ``line_sigma`` [m]: added to a line's position between two scans, which no number of
     points averages away: the two scans' beams hit the wall at different places, and a
     wall is flat to a few millimetres (the same 5 mm).
     ``gate_probability``: the chi-square test's confidence (0.99: a consistent laser
-    estimate is rejected once in a hundred updates)."""
+    estimate is rejected once in a hundred updates). ``noise_window``: the innovations
+    `NoiseScale` takes the laser's noise factors from (0: the stated covariance as it is)."""
 
     use_odometry: bool = True
     fuse: bool = True
-    odom_noise: tuple[float, float, float, float] = (0.05, 0.02, 0.1, 0.14)
+    odom_noise: tuple[float, float, float, float] = (0.05, 0.02, 0.05, 0.05)
     odom_floor: tuple[float, float] = (0.001, 0.001)
     range_sigma: float = 0.005
     line_sigma: float = 0.01
     gate_probability: float = 0.99
+    noise_window: int = 200
 
     def __post_init__(self) -> None:
         for name, size in (("odom_noise", 4), ("odom_floor", 2)):
@@ -80,18 +99,54 @@ class FusionParams:
             if not isinstance(value, int | float) or not 0.0 < value < math.inf:
                 raise ValueError(f"{type(self).__name__}.{name} must be > 0 m, got {value!r}")
         require_range(self, "gate_probability", 0.5, 1.0 - 1e-12)
+        require_range(self, "noise_window", 0, 1_000_000)
 
 
 @dataclass(frozen=True)
 class FusionResult:
     """The combined increment, its covariance, the test statistic and its degrees of
-    freedom, and whether the laser passed the test (False: ``x`` is the odometry's)."""
+    freedom (the directions the laser observes), and whether the laser passed the test
+    (False: ``x`` and ``covariance`` are the odometry's). ``samples``: per observed
+    direction, its kind (0 translation, 1 rotation) and the variance ratio its innovation
+    implies (`NoiseScale.add`)."""
 
     x: NDArray[np.float64]
     covariance: NDArray[np.float64]
     chi2: float
     dof: int
     accepted: bool
+    samples: tuple[tuple[int, float], ...] = ()
+
+
+@dataclass
+class NoiseScale:
+    """The factors ``(translation, rotation)`` >= 1 by which the laser's stated covariance
+    is too small, from the last ``window`` innovations of each kind: the median of
+    ``lambda (y^2 - h^T P_odom h)`` (an unbiased estimate of ``R_true / R_stated`` per
+    direction, ``lambda`` the stated information, ``y`` the innovation) over the median
+    of chi-square(1), 0.455. At least ``MIN_SAMPLES`` innovations before a factor moves
+    off 1; ``window`` 0 keeps both at 1."""
+
+    window: int
+    factors: NDArray[np.float64] = field(default_factory=lambda: np.ones(2))
+    _recent: tuple[deque[float], deque[float]] = field(init=False)
+
+    MIN_SAMPLES = 20
+    CHI2_1_MEDIAN = 0.454936
+
+    def __post_init__(self) -> None:
+        self._recent = (deque(maxlen=max(self.window, 1)), deque(maxlen=max(self.window, 1)))
+
+    def add(self, samples: Sequence[tuple[int, float]]) -> None:
+        """Take a fusion's ``samples`` into the factors."""
+        if self.window == 0 or not samples:
+            return
+        for kind, ratio in samples:
+            self._recent[kind].append(ratio)
+        for kind in {k for k, _ in samples}:
+            recent = self._recent[kind]
+            if len(recent) >= self.MIN_SAMPLES:
+                self.factors[kind] = max(1.0, float(np.median(recent)) / self.CHI2_1_MEDIAN)
 
 
 def odometry_covariance(increment: Pose2D, params: FusionParams) -> NDArray[np.float64]:
@@ -142,29 +197,43 @@ def line_information(previous: Sequence[LineSegment], current: Sequence[LineSegm
     return info
 
 
+@lru_cache(maxsize=64)
 def _threshold(dof: int, probability: float) -> float:
     return float(chdtri(dof, 1.0 - probability))
 
 
 def fuse(x_odom: NDArray[np.float64], cov_odom: NDArray[np.float64], x_laser: NDArray[np.float64],
-         info_laser: NDArray[np.float64], probability: float) -> FusionResult:
-    """Combine the odometry increment (covariance ``cov_odom``) with the laser's (information
-    ``info_laser``, possibly singular) in information form; chi-square test at
-    ``probability`` (see the module docstring)."""
-    info_odom = np.linalg.inv(cov_odom)
-    info = info_odom + info_laser
-    cov = np.linalg.inv(info)
+         info_laser: NDArray[np.float64], probability: float,
+         factors: Sequence[float] = (1.0, 1.0)) -> FusionResult:
+    """Kalman update of the odometry increment (covariance ``cov_odom``) by the laser's
+    (information ``info_laser``, possibly singular) in the directions the laser observes,
+    the laser's covariance there multiplied by ``factors`` (translation, rotation; a
+    direction is a rotation when its theta component dominates); chi-square test of the
+    innovation at ``probability`` (see the module docstring)."""
+    x_odom = np.asarray(x_odom, dtype=np.float64)
+    lam, vec = np.linalg.eigh(info_laser)
+    keep = lam > 1e-9 * max(float(lam[-1]), 1e-300)
+    dof = int(keep.sum())
+    if dof == 0:
+        return FusionResult(x_odom, cov_odom, 0.0, 0, False)
+    lam, h = lam[keep], vec[:, keep].T  # rows: the observed directions
+    kind = (np.abs(h[:, 2]) > math.sqrt(0.5)).astype(int)
     diff = np.asarray(x_laser, dtype=np.float64) - x_odom
     diff[2] = float(wrap_angle(diff[2]))
-    x = x_odom + cov @ (info_laser @ diff)
-    r_odom, r_laser = x - x_odom, x - (x_odom + diff)
-    chi2 = float(r_odom @ info_odom @ r_odom + r_laser @ info_laser @ r_laser)
-    eig = np.linalg.eigvalsh(info_laser)
-    dof = int(np.sum(eig > 1e-9 * max(float(eig.max()), 1e-300)))
-    if dof == 0 or chi2 > _threshold(dof, probability):
-        return FusionResult(np.asarray(x_odom, dtype=np.float64), cov_odom, chi2, dof, False)
+    y = h @ diff
+    hp = h @ cov_odom
+    prior = np.einsum("ij,ij->i", hp, h)  # h^T P h per direction
+    s = hp @ h.T + np.diag(np.asarray(factors, dtype=np.float64)[kind] / lam)
+    s_inv = np.linalg.inv(s)
+    chi2 = float(y @ s_inv @ y)
+    samples = tuple(zip(kind.tolist(), (lam * (y * y - prior)).tolist(), strict=True))
+    if chi2 > _threshold(dof, probability):
+        return FusionResult(x_odom, cov_odom, chi2, dof, False, samples)
+    gain = hp.T @ s_inv
+    x = x_odom + gain @ y
     x[2] = float(wrap_angle(x[2]))
-    return FusionResult(x, cov, chi2, dof, True)
+    cov = cov_odom - gain @ hp
+    return FusionResult(x, 0.5 * (cov + cov.T), chi2, dof, True, samples)
 
 
 def laser_covariance(info_laser: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -27,6 +27,7 @@ from localizers.base import Estimate
 from localizers.features.segment import LineSegment, scan_points
 from localizers.fusion import (
     FusionParams,
+    NoiseScale,
     fuse,
     laser_covariance,
     line_information,
@@ -118,6 +119,7 @@ class LineMatchingLocalizer(ProfiledLocalizer):
         self._points, self._beams = scan_points(scan)
         self._segments = self._extract(self._points, self._beams)
         self._covariance = np.zeros((3, 3))
+        self._noise = NoiseScale(self.params.noise_window)
 
     @abstractmethod
     def _extract(self, points: NDArray[np.float64], beams: NDArray[np.intp]
@@ -174,8 +176,9 @@ class LineMatchingLocalizer(ProfiledLocalizer):
             unobservable_axis(segments[assoc.pairs[0][1]].transformed(Pose2D(0, 0, mount.theta))),)
         if odom is not None and params.fuse:
             fused = fuse(prior.as_array(), odometry_covariance(prior, params), delta.as_array(),
-                         laser_info, params.gate_probability)
-            info.update(chi2=fused.chi2, dof=fused.dof)
+                         laser_info, params.gate_probability, self._noise.factors)
+            self._noise.add(fused.samples)
+            info.update(chi2=fused.chi2, dof=fused.dof, noise_factors=tuple(self._noise.factors))
             if not fused.accepted:
                 return self._carry(odom, f"laser estimate inconsistent with odometry (chi2 "
                                    f"{fused.chi2:.1f} on {fused.dof} dof)", features=segments,

@@ -60,6 +60,7 @@ from localizers.features.segment import fit_line, scan_points
 from localizers.fusion import (
     UNSEEN_VARIANCE,
     FusionParams,
+    NoiseScale,
     fuse,
     odometry_covariance,
     propagate,
@@ -290,6 +291,7 @@ class WallDistanceLocalizer(ProfiledLocalizer):
     def _reset(self, scan: Scan, pose: Pose2D) -> None:
         self._sensor = pose.compose(self.params.laser_mount)
         self._covariance = np.zeros((3, 3))
+        self._noise = NoiseScale(self.params.noise_window)
         walls = self.find_walls(scan, self._sensor.theta)
         self._walls = walls
         here = (self._sensor.x, self._sensor.y)
@@ -529,8 +531,10 @@ class WallDistanceLocalizer(ProfiledLocalizer):
         unobservable: tuple[str, ...] = ()
         if pairs:
             x_laser, laser_info = _wall_increment(pairs, x_odom, p)
-            fused = fuse(x_odom, odom_cov, x_laser, laser_info, p.gate_probability)
-            info.update(chi2=fused.chi2, dof=fused.dof)
+            fused = fuse(x_odom, odom_cov, x_laser, laser_info, p.gate_probability,
+                         self._noise.factors)
+            self._noise.add(fused.samples)
+            info.update(chi2=fused.chi2, dof=fused.dof, noise_factors=tuple(self._noise.factors))
             categories = {w.category for _, w in pairs}
             unobservable = (() if "opposite" in categories and len(categories) > 1 else
                             ("y",) if categories == {"opposite"} else ("x",))

@@ -1,10 +1,12 @@
 """Information-form fusion of the laser and the odometry (localizers.fusion)."""
 
+import math
+
 import numpy as np
 import pytest
 
 from corridor_env.geometry import Pose2D
-from localizers.fusion import FusionParams, fuse, odometry_covariance, propagate
+from localizers.fusion import FusionParams, NoiseScale, fuse, odometry_covariance, propagate
 
 
 def test_equal_uncertainties_meet_halfway_and_shrink_the_covariance():
@@ -53,3 +55,46 @@ def test_bad_fusion_settings_are_named():
         FusionParams(odom_noise=(0.1, -1.0, 0.1, 0.1))
     with pytest.raises(ValueError, match="line_sigma"):
         FusionParams(line_sigma=0.0)
+
+
+def test_a_laser_noisier_than_it_claims_gets_its_measured_factor():
+    rng = np.random.default_rng(3)
+    scale = NoiseScale(200)
+    cov = np.diag([1e-6, 1e-6, 1e-8])  # odometry much better than the laser here
+    info = np.diag([1e4, 1e4, 1e6])   # stated: 1 cm, 1 cm, 1 mrad
+    for _ in range(300):
+        err = rng.normal(0.0, [0.03, 0.03, 0.001])  # translation 3x worse than stated
+        scale.add(fuse(np.zeros(3), cov, err, info, 0.99, scale.factors).samples)
+    assert 6.0 < scale.factors[0] < 13.0  # variance ratio 9
+    assert scale.factors[1] < 1.5
+
+
+def test_noise_factors_never_fall_below_one_and_shrug_off_a_few_wrong_matches():
+    rng = np.random.default_rng(4)
+    scale = NoiseScale(100)
+    cov = np.diag([1e-4, 1e-4, 1e-4])
+    info = np.linalg.inv(cov)
+    for k in range(200):
+        err = rng.normal(0.0, 0.005, 3) if k % 25 else np.array([0.5, -0.5, 0.3])
+        scale.add(fuse(np.zeros(3), cov, err, info, 0.99, scale.factors).samples)
+    np.testing.assert_array_equal(scale.factors, [1.0, 1.0])
+    off = NoiseScale(0)
+    off.add([(0, 1e9)] * 50)
+    np.testing.assert_array_equal(off.factors, [1.0, 1.0])
+
+
+def test_a_larger_noise_factor_gives_the_laser_less_weight():
+    cov = np.diag([1e-4, 1e-4, 1e-4])
+    laser = np.array([0.01, 0.0, 0.0])
+    plain = fuse(np.zeros(3), cov, laser, np.linalg.inv(cov), 0.99)
+    wary = fuse(np.zeros(3), cov, laser, np.linalg.inv(cov), 0.99, (4.0, 1.0))
+    assert plain.x[0] == pytest.approx(0.005) and wary.x[0] == pytest.approx(0.002)
+
+
+def test_a_fast_turn_the_laser_sees_much_shorter_is_rejected():
+    """A two-wall match during a fast turn that reports 11 of the odometry's 19 degrees."""
+    odom = Pose2D(0.18, 0.02, math.radians(18.75))
+    info = np.diag([1e4, 1e4, 1e5])
+    result = fuse(odom.as_array(), odometry_covariance(odom, FusionParams()),
+                  np.array([0.18, 0.02, math.radians(11.3)]), info, 0.99)
+    assert not result.accepted
