@@ -12,7 +12,9 @@ recorded along their scripted routes (`benchmarks.routes`: laps that come back w
 have been) instead of start-to-goal; they run only when named (``--scenarios
 university_laps aliased_corridors --replay``). A localizer that revises its past
 (``revises_past``) is scored on its final trajectory, with its online estimates' ATE
-beside it, its accepted loop closures and how many of them are false (their measured
+beside it, the final trajectory's ATE after rigid alignment (`benchmarks.metrics.
+aligned_ate_rmse`, the usual SLAM figure: the map's shape, not its orientation about the
+start), its accepted loop closures and how many of them are false (their measured
 relative pose more than `FALSE_LOOP_M` or `FALSE_LOOP_RAD` from the true one).
 
 Scored per run (design section 7): drift in % of the distance travelled, ATE RMSE and
@@ -37,7 +39,7 @@ import numpy as np
 
 import localizers
 from benchmarks.localizer_specs import base_name, resolve, with_profiles
-from benchmarks.metrics import timing_stats, trajectory_metrics
+from benchmarks.metrics import aligned_ate_rmse, timing_stats, trajectory_metrics
 from benchmarks.options import CommonOptions, add_common_arguments, common_options
 from benchmarks.routes import ROUTES, record_route
 from benchmarks.sweep import run_check, run_sweep
@@ -224,7 +226,8 @@ def replay_task(config: dict[str, Any], root: str) -> dict[str, Any]:
                                                                     > FALSE_LOOP_RAD)
     online = trajectory_metrics(tr.estimate, traj.truth, tr.localizer_ok[1:])
     out.update(online_ate_rmse_m=online["ate_rmse_m"], loop_closures=len(closures),
-               false_loops=int(false.sum()))
+               false_loops=int(false.sum()),
+               aligned_ate_rmse_m=aligned_ate_rmse(res.refined, traj.truth))
     return out
 
 
@@ -323,11 +326,12 @@ def run(args: argparse.Namespace) -> int:
     print(write_report(runs, opts.out, suite.localizers, clock))
     slam = [r for r in runs if "false_loops" in r["result"]]
     if slam:
-        print("SLAM (final trajectory): scenario, seed, localizer, ATE RMSE final / online [m], "
-              "loop closures, false")
+        print("SLAM (final trajectory): scenario, seed, localizer, ATE RMSE final / online / "
+              "final rigidly aligned [m], loop closures, false")
     for r in slam:
         c, res = r["config"], r["result"]
         print(f"  {c['scenario']} seed {c['seed']} {c['localizer']}: "
-              f"{res['ate_rmse_m']:.4f} / {res['online_ate_rmse_m']:.4f}, "
+              f"{res['ate_rmse_m']:.4f} / {res['online_ate_rmse_m']:.4f} / "
+              f"{res['aligned_ate_rmse_m']:.4f}, "
               f"{res['loop_closures']} loops, {res['false_loops']} false")
     return 0 if all(math.isfinite(r["result"]["ate_rmse_m"]) for r in runs) else 1

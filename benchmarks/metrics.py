@@ -6,6 +6,10 @@ applied: the absolute error includes everything the localizer got wrong, as it w
 on a robot. Units: metres, radians, seconds.
 
 * ATE: position error ``|p_est - p_true|`` per sample; RMSE and max [m]; heading RMSE [rad].
+  `aligned_ate_rmse` is the usual SLAM form beside it (Sturm et al. 2012; Horn 1987): the
+  RMSE after the rigid motion (rotation and translation, no scale) that best aligns the
+  estimated positions with the true ones, so that a map rotated as a whole about the
+  start does not count, only its shape.
 * RPE per metre: for every start sample ``i``, the first later sample ``j`` at least
   ``segment_m`` further along the true path; the error of the relative motion
   ``(true_i^-1 true_j)^-1 (est_i^-1 est_j)``, translation [m] and rotation [rad], divided
@@ -22,6 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 from corridor_env.geometry import relative_arrays, wrap_angle
 
 __all__ = [
+    "aligned_ate_rmse",
     "ate",
     "distance_travelled",
     "drift_percent",
@@ -67,6 +72,18 @@ def ate(estimate: ArrayLike, truth: ArrayLike) -> dict[str, float]:
         "ate_max_m": float(np.max(err)),
         "ate_theta_rmse_rad": float(np.sqrt(np.mean(dtheta**2))),
     }
+
+
+def aligned_ate_rmse(estimate: ArrayLike, truth: ArrayLike) -> float:
+    """Position RMSE [m] after the least-squares rigid alignment of the estimated positions
+    onto the true ones (closed form: the SVD of their cross-covariance, reflection
+    excluded)."""
+    est, true = _pair(estimate, truth)
+    p, q = est[:, :2] - est[:, :2].mean(axis=0), true[:, :2] - true[:, :2].mean(axis=0)
+    u, _, vt = np.linalg.svd(p.T @ q)
+    flip = np.diag([1.0, np.sign(np.linalg.det(vt.T @ u.T)) or 1.0])
+    rotation = vt.T @ flip @ u.T
+    return float(np.sqrt(np.mean(np.sum((p @ rotation.T - q) ** 2, axis=1))))
 
 
 def rpe_per_metre(estimate: ArrayLike, truth: ArrayLike, segment_m: float = 1.0) -> dict[str, float]:

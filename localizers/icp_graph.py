@@ -42,7 +42,7 @@ from localizers.icp import ICPLocalizer, ICPParams
 from localizers.icp_core import scan_normals
 from localizers.loop_closure import LoopJob, LoopSettings, path_lengths, search_window
 from localizers.mounting import as_mount, robot_motion
-from localizers.pose_graph import edge_chi2, edge_errors, gauss_newton_step
+from localizers.pose_graph import LDLSolver, edge_chi2, edge_errors, gauss_newton_step
 
 __all__ = ["ICPGraphLocalizer", "ICPGraphParams"]
 
@@ -202,6 +202,8 @@ class ICPGraphLocalizer(Localizer):
         self._node_scans = [self._local(scan)]
         self._node_scan_index = [0]
         self._edges: list[_Edge] = []
+        self._edge_arrays: dict[str, np.ndarray] | None = None  # `_edge_table`'s cache
+        self._solver = LDLSolver()  # kept while the edge set is unchanged
         self._scan_node = [0]
         self._scan_offset = [np.zeros(3)]
         self._queue: deque[tuple[int, int, float, float]] = deque(maxlen=p.loop_queue)
@@ -258,8 +260,23 @@ class ICPGraphLocalizer(Localizer):
             + unobservable * odometry
         self._unobservable = np.zeros(3)
         self._step_updates = 0
-        self._edges.append(_Edge(i - 1, i, moved.as_array(), sigma, False))
+        self._add_edge(_Edge(i - 1, i, moved.as_array(), sigma, False))
         self._queue.extend(self._candidates(i))
+
+    def _add_edge(self, edge: _Edge) -> None:
+        self._edges.append(edge)
+        self._edge_arrays = None
+
+    def _edge_table(self) -> dict[str, np.ndarray]:
+        """The edges as arrays (``a``, ``b``, ``z``, ``sigma``, ``loop``), rebuilt only
+        after the edge set changed."""
+        if self._edge_arrays is None:
+            e = self._edges
+            self._edge_arrays = {
+                "a": np.array([x.a for x in e]), "b": np.array([x.b for x in e]),
+                "z": np.array([x.z for x in e]), "sigma": np.array([x.sigma for x in e]),
+                "loop": np.array([x.loop for x in e])}
+        return self._edge_arrays
 
     def _sensors(self) -> np.ndarray:
         return compose_arrays(np.asarray(self._nodes), self.params.laser_mount.as_array())
@@ -270,11 +287,8 @@ class ICPGraphLocalizer(Localizer):
         old = i - p.loop_min_age_nodes + 1
         if old <= 0:
             return []
-        a = np.array([e.a for e in self._edges])
-        b = np.array([e.b for e in self._edges])
-        z = np.array([e.z for e in self._edges])
-        loop = np.array([e.loop for e in self._edges])
-        sigma = np.array([e.sigma for e in self._edges])
+        t = self._edge_table()
+        a, b, z, loop, sigma = t["a"], t["b"], t["z"], t["loop"], t["sigma"]
         lengths = np.where(loop, 0.0, np.hypot(z[:, 0], z[:, 1]))
         path = path_lengths(i + 1, a, b, lengths, i)[:old]
         drift = path_lengths(i + 1, a, b, np.where(loop, 0.0, sigma[:, :2].max(axis=1)), i)[:old]
@@ -334,7 +348,7 @@ class ICPGraphLocalizer(Localizer):
         p = self.params
         z = robot_motion(Pose2D.from_array(job.match.pose), p.laser_mount).as_array()
         sigma = np.array([p.loop_sigma_m, p.loop_sigma_m, p.loop_sigma_rad])
-        self._edges.append(_Edge(job.older, job.newer, z, sigma, True, job.match.score))
+        self._add_edge(_Edge(job.older, job.newer, z, sigma, True, job.match.score))
         self.loops += 1
         self._waiting_loops += 1
         x = np.asarray(self._nodes)
@@ -345,13 +359,9 @@ class ICPGraphLocalizer(Localizer):
             self._waiting_loops = 0
 
     def _arrays(self) -> tuple[np.ndarray, ...]:
-        p = self.params
-        a = np.array([e.a for e in self._edges])
-        b = np.array([e.b for e in self._edges])
-        z = np.array([e.z for e in self._edges])
-        w = 1.0 / np.array([e.sigma for e in self._edges]) ** 2
-        loop = np.array([e.loop for e in self._edges])
-        return a, b, z, w, np.where(loop, p.loop_dcs_phi, 0.0)
+        t = self._edge_table()
+        return (t["a"], t["b"], t["z"], 1.0 / t["sigma"] ** 2,
+                np.where(t["loop"], self.params.loop_dcs_phi, 0.0))
 
     def _optimize_step(self) -> None:
         """One Gauss-Newton iteration. The graph is first solved with every loop edge
@@ -362,7 +372,8 @@ class ICPGraphLocalizer(Localizer):
         a, b, z, w, phi = self._arrays()
         x = np.asarray(self._nodes)
         before = Pose2D.from_array(x[-1])
-        step = gauss_newton_step(x, a, b, z, w, phi if self._phase == "robust" else None)
+        step = gauss_newton_step(x, a, b, z, w, phi if self._phase == "robust" else None,
+                                 self._solver)
         x = x + step
         x[:, 2] = np.arctan2(np.sin(x[:, 2]), np.cos(x[:, 2]))
         self._nodes = list(x)
@@ -377,6 +388,7 @@ class ICPGraphLocalizer(Localizer):
         bad = (phi > 0) & (edge_chi2(x, a, b, z, w) > p.loop_outlier_chi2)
         if bad.any():
             self._edges = [e for e, drop in zip(self._edges, bad, strict=True) if not drop]
+            self._edge_arrays = None
             self.rejected_loops += int(bad.sum())
             self.loops -= int(bad.sum())
             self._phase = "robust"

@@ -27,7 +27,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import coo_matrix
+from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from localizers.correlative import (
@@ -89,8 +89,8 @@ def path_lengths(n: int, a: np.ndarray, b: np.ndarray, lengths: np.ndarray,
     """Shortest path [m] from node ``source`` to each of the ``n`` nodes over the
     undirected edges ``a``-``b`` (E,) of ``lengths`` (E,) [m]; inf where unconnected."""
     weights = np.maximum(lengths, _LOOP_EDGE_LENGTH)
-    graph = coo_matrix((weights, (a, b)), shape=(n, n)).tocsr()
-    return dijkstra(graph, directed=False, indices=source)
+    both = (np.concatenate([weights, weights]), (np.concatenate([a, b]), np.concatenate([b, a])))
+    return dijkstra(csr_matrix(both, shape=(n, n)), directed=True, indices=source)
 
 
 def search_window(path_m: np.ndarray, sigma_m: np.ndarray, floor_m: float, sigmas: float,

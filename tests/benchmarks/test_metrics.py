@@ -59,6 +59,20 @@ def test_rotated_copy_has_no_relative_error():
     assert rpe["rpe_rad_per_m"] == pytest.approx(0.0, abs=1e-12)
 
 
+def test_aligned_ate_ignores_a_rigid_motion_but_not_a_change_of_shape():
+    t = np.linspace(0.0, 1.0, 50)
+    true = np.column_stack([np.r_[5 * t, 5 + 0 * t], np.r_[0 * t, 3 * t], np.zeros(100)])
+    moved = compose_arrays(np.array([1.0, -2.0, 0.3]), true)
+    assert metrics.ate(moved, true)["ate_rmse_m"] > 1.0
+    assert metrics.aligned_ate_rmse(moved, true) == pytest.approx(0.0, abs=1e-9)
+    mirrored = true * np.array([1.0, -1.0, 1.0])  # a reflection is not a rigid motion
+    assert metrics.aligned_ate_rmse(mirrored, true) > 0.5
+    bent = true.copy()
+    bent[50:, 0] += 0.1  # the second leg 10 cm off: shape error, which alignment keeps
+    aligned = metrics.aligned_ate_rmse(bent, true)
+    assert 0.02 < aligned < metrics.ate(bent, true)["ate_rmse_m"]
+
+
 def test_heading_error_wraps():
     true = np.array([[0, 0, math.pi - 0.01], [1, 0, math.pi - 0.01]])
     est = np.array([[0, 0, -math.pi + 0.01], [1, 0, -math.pi + 0.01]])

@@ -52,5 +52,6 @@ def test_a_slam_replay_is_scored_on_its_final_trajectory_with_its_loops(tmp_path
     out = localizer_suite.replay_task(config, str(tmp_path))
     assert out["loop_closures"] > 0 and out["false_loops"] == 0
     assert out["ate_rmse_m"] < out["online_ate_rmse_m"] and out["ate_rmse_m"] < 0.1
+    assert 0.0 < out["aligned_ate_rmse_m"] <= out["ate_rmse_m"]
     plain = localizer_suite.replay_task({**config, "localizer": "icp"}, str(tmp_path))
     assert "false_loops" not in plain and plain["ate_rmse_m"] > out["ate_rmse_m"]
