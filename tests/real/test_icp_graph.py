@@ -11,7 +11,7 @@ from benchmarks.relations import score_relations
 from corridor_env.geometry import Pose2D, compose_arrays, relative_arrays, wrap_angle
 from hardware.logs import read_carmen, read_relations
 from localizers.icp_graph import ICPGraphLocalizer
-from localizers.pose_graph import edge_errors, optimize
+from localizers.pose_graph import LDLSolver, edge_errors, gauss_newton_step, optimize
 
 
 def _loop(n: int = 24) -> np.ndarray:
@@ -36,6 +36,26 @@ def test_pose_graph_recovers_consistent_poses_from_a_drifted_start():
     w = np.tile([1e4, 1e4, 1e5], (a.size, 1))
     x = optimize(np.array(start), a, b, z, w, iterations=20)
     np.testing.assert_allclose(x, truth, atol=1e-6)
+
+
+def test_a_kept_factorization_gives_the_fresh_solution_and_follows_a_new_edge_set():
+    truth = _loop()
+    n = truth.shape[0]
+    a, b = np.r_[np.arange(n - 1), 0], np.r_[np.arange(1, n), n // 2]
+    z = relative_arrays(truth[b], truth[a]) + 0.01  # inconsistent: a nonzero step
+    w = np.tile([1e4, 1e4, 1e5], (a.size, 1))
+    x = truth + 0.05
+    kept = LDLSolver()
+    first = gauss_newton_step(x, a, b, z, w, solver=kept)
+    np.testing.assert_array_equal(first, gauss_newton_step(x, a, b, z, w))
+    x2 = x + first  # the next iteration: same pattern, new values (refactorized)
+    np.testing.assert_array_equal(gauss_newton_step(x2, a, b, z, w, solver=kept),
+                                  gauss_newton_step(x2, a, b, z, w))
+    a3, b3 = np.r_[a, 3], np.r_[b, 15]  # one more loop edge: a new pattern, a new ordering
+    z3 = np.vstack([z, relative_arrays(truth[15][None], truth[3][None])])
+    w3 = np.vstack([w, w[:1]])
+    np.testing.assert_array_equal(gauss_newton_step(x2, a3, b3, z3, w3, solver=kept),
+                                  gauss_newton_step(x2, a3, b3, z3, w3))
 
 
 def test_pose_graph_robust_loop_edge_is_down_weighted():
