@@ -88,12 +88,11 @@ def _dda_axis(o, d, inv, c, lo, cell):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _cast_one(ox, oy, dx, dy, max_range, n_static, x0, y0, cell, nx, ny, cell_start,
-              cell_items, cell_segs, moving, m_lo, m_hi):
-    """Nearest hit (distance, segment index) of one unit ray; index -1 when none. The
-    ray's world has the moving segments ``moving[m_lo:m_hi]`` (indices from n_static)."""
-    best, best_i = _nearest(ox, oy, dx, dy, moving, m_lo, m_hi, max_range, -1,
-                            _NO_IDS, n_static - m_lo)
+def _walk(ox, oy, dx, dy, best, best_i, x0, y0, cell, nx, ny, cell_start, cell_items,
+          cell_segs):
+    """Nearest hit (distance, segment index) of one unit ray among the static segments
+    closer than ``best`` (the nearest moving hit, index ``best_i``; -1 when none): the
+    grid walk."""
     if cell_start[-1] == 0:
         return best, best_i
     inv_cell = 1.0 / cell
@@ -134,25 +133,64 @@ def _cast_one(ox, oy, dx, dy, max_range, n_static, x0, y0, cell, nx, ny, cell_st
     return best, best_i
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def scan_grid(px, py, pc, ps, g, per_beam, beam_c, beam_s, a0, inv_inc, max_range, n_static,
+              x0, y0, cell, nx, ny, cell_start, cell_items, cell_segs, moving, lo, hi,
+              out_range, out_index):
+    """Scan g by the grid walk into ``out_*[g * B:(g + 1) * B]``: every beam b from sensor
+    pose g (px, py, cos pc, sin ps), or with ``per_beam`` from pose g * B + b; the scan's
+    world has the moving segments ``moving[lo:hi]`` (indices from n_static). Those are
+    tested first: from one pose with evenly spaced beams (``inv_inc`` > 0, beams at
+    a0 + b / inv_inc) by the angular sweep, each only against the beams in its sector
+    (profiled: testing every person's edges against every beam was half of a university
+    scan), else against every beam; the nearest of them bounds the walk. Both give the
+    same bits (the same `_hit` on the same beams, in the same order)."""
+    n_beams = beam_c.shape[0]
+    base = g * n_beams
+    swept = inv_inc > 0.0 and not per_beam
+    if swept:
+        best = out_range[base:base + n_beams]
+        best_i = out_index[base:base + n_beams]
+        best[:] = max_range
+        best_i[:] = NO_SEGMENT
+        if hi > lo:
+            c, s = pc[g], ps[g]
+            dxs = np.empty(n_beams)
+            dys = np.empty(n_beams)
+            for b in range(n_beams):
+                dxs[b] = beam_c[b] * c - beam_s[b] * s
+                dys[b] = beam_s[b] * c + beam_c[b] * s
+            theta = math.atan2(s, c)
+            for k in range(lo, hi):
+                _sweep_segment(px[g], py[g], theta, moving[k, 0], moving[k, 1], moving[k, 2],
+                               moving[k, 3], dxs, dys, a0, inv_inc, best, best_i,
+                               n_static + k - lo)
+    for b in range(n_beams):
+        r = base + b
+        p = r if per_beam else g
+        c, s = pc[p], ps[p]
+        dx = beam_c[b] * c - beam_s[b] * s
+        dy = beam_s[b] * c + beam_c[b] * s
+        if swept:
+            t, i = out_range[r], out_index[r]
+        else:
+            t, i = _nearest(px[p], py[p], dx, dy, moving, lo, hi, max_range, -1, _NO_IDS,
+                            n_static - lo)
+        t, i = _walk(px[p], py[p], dx, dy, t, i, x0, y0, cell, nx, ny, cell_start, cell_items,
+                     cell_segs)
+        out_range[r] = t if i >= 0 else math.inf
+        out_index[r] = i
+
+
 def _cast_all_source(px, py, pc, ps, beam_c, beam_s, per_beam, max_range, n_static, x0, y0,
                      cell, nx, ny, cell_start, cell_items, cell_segs, moving, m_lo, m_hi,
-                     out_range, out_index):
-    """Cast beams (beam_c, beam_s) for ``len(m_lo)`` scans: scan g casts every beam b from
-    sensor pose g (px, py, cos pc, sin ps), or with ``per_beam`` from pose g * B + b (each
-    beam from where the sensor is when it fires), into ``out_*[g * B + b]``; scan g's world
-    has the moving segments ``moving[m_lo[g]:m_hi[g]]``."""
-    n_beams = beam_c.shape[0]
+                     out_range, out_index, a0, inv_inc):
+    """`scan_grid` for ``len(m_lo)`` scans, scan g's world with the moving segments
+    ``moving[m_lo[g]:m_hi[g]]``; ``inv_inc`` 0: the beams are not evenly spaced."""
     for g in range(m_lo.shape[0]):
-        for b in range(n_beams):
-            r = g * n_beams + b
-            p = r if per_beam else g
-            c, s = pc[p], ps[p]
-            dx = beam_c[b] * c - beam_s[b] * s
-            dy = beam_s[b] * c + beam_c[b] * s
-            t, i = _cast_one(px[p], py[p], dx, dy, max_range, n_static, x0, y0, cell, nx, ny,
-                             cell_start, cell_items, cell_segs, moving, m_lo[g], m_hi[g])
-            out_range[r] = t if i >= 0 else math.inf
-            out_index[r] = i
+        scan_grid(px, py, pc, ps, g, per_beam, beam_c, beam_s, a0, inv_inc, max_range,
+                  n_static, x0, y0, cell, nx, ny, cell_start, cell_items, cell_segs, moving,
+                  m_lo[g], m_hi[g], out_range, out_index)
 
 
 # Serial builds only: numba's threaded builds (parallel=True) measured bimodal on the shared
@@ -201,36 +239,42 @@ def _sweep_segment(ox, oy, theta, ax, ay, ex, ey, dxs, dys, a0, inv_inc, best, b
                 best_i[b] = seg_id
 
 
-def _sweep_source(px, py, pc, ps, beam_c, beam_s, a0, inv_inc, max_range, segs, moving, m_lo,
-                  m_hi, out_range, out_index):
-    """Every beam from every pose (ray g * B + b), pose by pose and segment by segment
-    (pose g's moving segments ``moving[m_lo[g]:m_hi[g]]`` first, as `_cast_one`); beams at
-    angles a0 + b / inv_inc [rad]."""
+@njit(cache=True, error_model="numpy", inline="always")
+def scan_sweep(ox, oy, c, s, beam_c, beam_s, a0, inv_inc, max_range, segs, moving, lo, hi,
+               best, best_i):
+    """One scan from (ox, oy) with heading cos ``c``, sin ``s`` into ``best``/``best_i``
+    (B,), segment by segment (the moving segments ``moving[lo:hi]`` first, as
+    `scan_grid`); beams at angles a0 + b / inv_inc [rad]."""
     n_beams = beam_c.shape[0]
     n_static = segs.shape[0]
     dxs = np.empty(n_beams)
     dys = np.empty(n_beams)
+    theta = math.atan2(s, c)
+    for b in range(n_beams):  # as in `scan_grid`
+        dxs[b] = beam_c[b] * c - beam_s[b] * s
+        dys[b] = beam_s[b] * c + beam_c[b] * s
+    best[:] = max_range
+    best_i[:] = NO_SEGMENT
+    for k in range(lo, hi):
+        _sweep_segment(ox, oy, theta, moving[k, 0], moving[k, 1], moving[k, 2], moving[k, 3],
+                       dxs, dys, a0, inv_inc, best, best_i, n_static + k - lo)
+    for k in range(n_static):
+        _sweep_segment(ox, oy, theta, segs[k, 0], segs[k, 1], segs[k, 2], segs[k, 3],
+                       dxs, dys, a0, inv_inc, best, best_i, k)
+    for b in range(n_beams):
+        if best_i[b] < 0:
+            best[b] = math.inf
+
+
+def _sweep_source(px, py, pc, ps, beam_c, beam_s, a0, inv_inc, max_range, segs, moving, m_lo,
+                  m_hi, out_range, out_index):
+    """`scan_sweep` for every pose g (rays g * B + b), pose g's world with the moving
+    segments ``moving[m_lo[g]:m_hi[g]]``."""
+    n_beams = beam_c.shape[0]
     for g in range(px.shape[0]):
-        c, s = pc[g], ps[g]
-        ox, oy = px[g], py[g]
-        theta = math.atan2(s, c)
-        for b in range(n_beams):  # as in `_cast_all_source`
-            dxs[b] = beam_c[b] * c - beam_s[b] * s
-            dys[b] = beam_s[b] * c + beam_c[b] * s
-        best = out_range[g * n_beams:(g + 1) * n_beams]
-        best_i = out_index[g * n_beams:(g + 1) * n_beams]
-        best[:] = max_range
-        best_i[:] = NO_SEGMENT
-        lo = m_lo[g]
-        for k in range(lo, m_hi[g]):
-            _sweep_segment(ox, oy, theta, moving[k, 0], moving[k, 1], moving[k, 2], moving[k, 3],
-                           dxs, dys, a0, inv_inc, best, best_i, n_static + k - lo)
-        for k in range(n_static):
-            _sweep_segment(ox, oy, theta, segs[k, 0], segs[k, 1], segs[k, 2], segs[k, 3],
-                           dxs, dys, a0, inv_inc, best, best_i, k)
-        for b in range(n_beams):
-            if best_i[b] < 0:
-                best[b] = math.inf
+        scan_sweep(px[g], py[g], pc[g], ps[g], beam_c, beam_s, a0, inv_inc, max_range, segs,
+                   moving, m_lo[g], m_hi[g], out_range[g * n_beams:(g + 1) * n_beams],
+                   out_index[g * n_beams:(g + 1) * n_beams])
 
 
 _sweep = njit(cache=True, error_model="numpy")(_sweep_source)
@@ -416,9 +460,10 @@ def cast_rays(
             _sweep(px, py, pc, ps, beam_c, beam_s, sweep[0], sweep[1], max_range,
                    grid.point_direction, moving, m_lo, m_hi, out_range, out_index)
             return
+    a0, inv_inc = sweep if sweep is not None else (0.0, 0.0)
     _cast_all(px, py, pc, ps, beam_c, beam_s, per_beam, max_range, grid.segments.shape[0],
               grid.x0, grid.y0, grid.cell, grid.nx, grid.ny, grid.cell_start, grid.cell_items,
-              grid.cell_segments, moving, m_lo, m_hi, out_range, out_index)
+              grid.cell_segments, moving, m_lo, m_hi, out_range, out_index, a0, inv_inc)
 
 
 def uniform_beams(beam_c: NDArray[np.float64], beam_s: NDArray[np.float64]

@@ -49,12 +49,19 @@ def grid_and_sweep(world, laser, poses):
             laser.beam_cos, laser.beam_sin)
     g = world.grid
     lo, hi = all_movers(n, world.moving_pd)
+    a0, inv_inc = _uniform_beams(laser.beam_cos, laser.beam_sin)
+    assert inv_inc > 0.0
+    # the grid walk with its people tested beam by beam, and swept
     grid_r, grid_i = np.empty(n * b), np.empty(n * b, dtype=np.int64)
     _cast_all(*args, False, laser.cast_range, g.segments.shape[0], g.x0, g.y0, g.cell, g.nx,
               g.ny, g.cell_start, g.cell_items, g.cell_segments, world.moving_pd, lo, hi,
-              grid_r, grid_i)
-    a0, inv_inc = _uniform_beams(laser.beam_cos, laser.beam_sin)
-    assert inv_inc > 0.0
+              grid_r, grid_i, 0.0, 0.0)
+    swept_r, swept_i = np.empty(n * b), np.empty(n * b, dtype=np.int64)
+    _cast_all(*args, False, laser.cast_range, g.segments.shape[0], g.x0, g.y0, g.cell, g.nx,
+              g.ny, g.cell_start, g.cell_items, g.cell_segments, world.moving_pd, lo, hi,
+              swept_r, swept_i, a0, inv_inc)
+    np.testing.assert_array_equal(swept_r, grid_r)
+    np.testing.assert_array_equal(swept_i, grid_i)
     sweep_r, sweep_i = np.empty(n * b), np.empty(n * b, dtype=np.int64)
     _sweep(*args, a0, inv_inc, laser.cast_range, g.point_direction, world.moving_pd, lo, hi,
            sweep_r, sweep_i)
@@ -223,12 +230,14 @@ def test_sweep_equals_the_grid_walk_on_random_segment_soups(seed, n_segments):
     args = (poses[:, 0].copy(), poses[:, 1].copy(), np.cos(poses[:, 2]), np.sin(poses[:, 2]),
             laser.beam_cos, laser.beam_sin)
     lo, hi = all_movers(n, moving)
-    grid_r, grid_i = np.empty(n * b), np.empty(n * b, dtype=np.int64)
-    _cast_all(*args, False, 20.0, grid.segments.shape[0], grid.x0, grid.y0, grid.cell, grid.nx,
-              grid.ny, grid.cell_start, grid.cell_items, grid.cell_segments, moving, lo, hi,
-              grid_r, grid_i)
     a0, inv_inc = _uniform_beams(laser.beam_cos, laser.beam_sin)
-    sweep_r, sweep_i = np.empty(n * b), np.empty(n * b, dtype=np.int64)
-    _sweep(*args, a0, inv_inc, 20.0, grid.point_direction, moving, lo, hi, sweep_r, sweep_i)
-    np.testing.assert_array_equal(sweep_r, grid_r)
-    np.testing.assert_array_equal(sweep_i, grid_i)
+    for people_swept in ((0.0, 0.0), (a0, inv_inc)):  # people beam by beam, and swept
+        grid_r, grid_i = np.empty(n * b), np.empty(n * b, dtype=np.int64)
+        _cast_all(*args, False, 20.0, grid.segments.shape[0], grid.x0, grid.y0, grid.cell,
+                  grid.nx, grid.ny, grid.cell_start, grid.cell_items, grid.cell_segments,
+                  moving, lo, hi, grid_r, grid_i, *people_swept)
+        sweep_r, sweep_i = np.empty(n * b), np.empty(n * b, dtype=np.int64)
+        _sweep(*args, a0, inv_inc, 20.0, grid.point_direction, moving, lo, hi, sweep_r,
+               sweep_i)
+        np.testing.assert_array_equal(sweep_r, grid_r)
+        np.testing.assert_array_equal(sweep_i, grid_i)
