@@ -5,7 +5,9 @@ that happens to a robot happens here, once, for all of them: the per-episode dra
 (layout, wheel errors, laser offsets), the wheel limits, the physics and its contacts
 (`corridor_env.physics`), the encoders and dead reckoning (`corridor_env.odometry`), the
 lasers (`corridor_env.lms200_model` and any other `LaserSource`), reward, termination and
-the observation.
+the observation. A step is one call of the `corridor_env.tick` kernel per static grid
+(all stages fused, on packed arrays: profiled, numba's per-argument cost of a chain of
+stage kernels was a third of an env.step), plus any non-simulated laser's ``measure``.
 
 Robot k draws every random number from its own generator ``rngs[k]`` in a fixed order,
 whatever N is: on reset the layout (`Scenario.sample`, redrawn until the robot's box is
@@ -27,35 +29,40 @@ import math
 from typing import Any
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
+from corridor_env import tick as t
 from corridor_env.config import OdometryConfig, RewardConfig, RobotConfig
 from corridor_env.geometry import Pose2D, Scan
 from corridor_env.laser_source import LaserSource
 from corridor_env.lms200_model import SimulatedLMS200
 from corridor_env.noise import fill, stream_seed
-from corridor_env.odometry import Odometry, WheelErrors, wrap
-from corridor_env.physics import box_touches, drive, wheel_speeds
-from corridor_env.raycast import SegmentGrid, cast_rays
+from corridor_env.odometry import WheelErrors, wrap
+from corridor_env.physics import box_touches
+from corridor_env.raycast import SegmentGrid
 from corridor_env.scenarios import Layout, Scenario
 from corridor_env.world import World
 
-__all__ = ["Core", "POSITION_BOUND", "START_TRIES", "BLOCK"]
+__all__ = ["Core", "Outputs", "POSITION_BOUND", "START_TRIES", "BLOCK"]
 
 POSITION_BOUND = 1000.0
 """[m] bound of the odometry and goal observations (values are clipped to it)."""
 START_TRIES = 100
 BLOCK = 64
-"""Robots per block: `Core.draw`, `Core.step` and `Core.observe` work on one block of
-robots ``lo:lo + BLOCK`` at a time, so its random numbers and scans stay in cache."""
-_NO_BOXES = (np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0))
+"""Robots per block: `Core.draw` and `Core.tick` work on one block of robots
+``lo:lo + BLOCK`` at a time, so its random numbers and scans stay in cache."""
+_NO_PEOPLE = np.zeros((0, 5))
+_NO_MOVING = np.zeros((0, 4))
+
+Outputs = tuple[NDArray[np.float64], NDArray[np.float32], NDArray[np.bool_]]
+"""A step's outputs for every robot: float64, float32 and bool buffers (`Core.outputs`)."""
 
 
 class Core:
     """``n`` robots with the given lasers (one set, the same for every robot), configs and
-    control step ``dt`` [s]. State arrays have one row per robot; `reset_robot` starts a
-    robot's episode, `draw` and `step` move robots, `observe` senses everyone."""
+    control step ``dt`` [s]. The robots' state is ``body`` (one row per robot, columns
+    `corridor_env.tick`); `reset_robot` starts a robot's episode, `draw` its step's random
+    numbers, `tick` steps and observes robots into the buffers of `outputs`."""
 
     def __init__(self, n: int, lasers: list[LaserSource], robot_config: RobotConfig,
                  odometry_config: OdometryConfig, reward_config: RewardConfig,
@@ -73,47 +80,63 @@ class Core:
         self.worlds: list[World | None] = [None] * n
         self.layouts: list[Layout | None] = [None] * n
         self.errors: list[WheelErrors] = [WheelErrors()] * n
-        rc = robot_config
-        self.wheels = np.zeros((n, 2))  # nominal wheel surface speeds [m/s]
-        self.scale = np.ones((n, 2))  # true/nominal wheel diameters
-        self.track = np.full(n, rc.track_width)  # true track widths [m]
-        self.x = np.zeros(n)
-        self.y = np.zeros(n)
-        self.angle = np.zeros(n)  # unwrapped heading [rad]
-        self.velocity = np.zeros((n, 3))  # world vx, vy [m/s], omega [rad/s] of the last substep
+        rc, oc, wc = robot_config, odometry_config, reward_config
+        self.body = np.zeros((n, t.N_BODY))
+        self.body[:, t.SCALE:t.SCALE + 2] = 1.0
+        self.body[:, t.TRACK] = rc.track_width
+        self.wheels = self.body[:, t.WHEEL:t.WHEEL + 2]  # nominal wheel surface speeds [m/s]
         self.start = np.zeros((n, 3))
-        self.goal = np.zeros((n, 2))
-        self.goal_odom = np.zeros((n, 2), dtype=np.float32)
-        self.distance = np.zeros(n)
-        self.time = np.zeros(n)
-        self.collided = np.zeros(n, dtype=bool)
         self.certified = np.zeros(n, dtype=bool)
         self.redraws = np.zeros(n, dtype=np.int64)
-        self._v = np.zeros(n)
-        self._w = np.zeros(n)
-        self.odometry = Odometry(odometry_config, rc.wheel_radius, rc.track_width, n)
+        rad_per_tick = 2.0 * math.pi / oc.encoder_ticks
+        self.params = np.zeros(t.N_PARAMS)
+        self.params[:] = (oc.slip, rc.max_wheel_speed, rc.max_wheel_accel * dt, dt, rc.substeps,
+                          0.5 * rc.length, 0.5 * rc.width,
+                          dt * (1.0 / (rc.wheel_radius * rad_per_tick)), rad_per_tick * rc.wheel_radius,
+                          rc.track_width, wc.progress_weight, wc.time_cost,
+                          wc.collision_penalty, wc.goal_tolerance, POSITION_BOUND)
+        self._slip = 2 if oc.slip > 0.0 else 0
         self._sim = [(j, las) for j, las in enumerate(lasers) if isinstance(las, SimulatedLMS200)]
-        self.bias = {j: np.zeros((n, las.n_beams)) for j, las in self._sim}
-        self._slip = 2 if odometry_config.slip > 0.0 else 0
-        offset, self._normal_at = self._slip, {}
-        uoffset, self._uniform_at = 0, {}
-        for j, las in self._sim:
-            self._normal_at[j] = offset
-            self._uniform_at[j] = slice(uoffset, uoffset + las.n_uniforms)
-            offset += las.n_normals
-            uoffset += las.n_uniforms
-        # one block of robots at a time: drawn, moved and observed while its numbers are hot
+        self._others = [(j, las) for j, las in enumerate(lasers)
+                        if not isinstance(las, SimulatedLMS200)]
+        # the output buffers' layout: every laser's readings (float64) and observation
+        # (float32), n rows each, then the state
+        beams = [las.geometry.n_beams for las in lasers]
+        starts = np.concatenate([[0], np.cumsum(beams)]) * n
+        self.scan_at = [int(a) for a in starts[:-1]]
+        s64 = s32 = int(starts[-1])
+        self.at = np.array([s64, s64 + 3 * n, s64 + 6 * n, s64 + 7 * n, s64 + 8 * n, s32,
+                            s32 + 3 * n, 0, n], dtype=np.int64)
+        self._sizes = (s64 + 9 * n, s32 + 5 * n, 2 * n)
+        # the simulated lasers as rows of numbers and beam tables; their random numbers
+        self.lasers_table = np.zeros((len(self._sim), t.N_LASER))
+        b_max = max([las.n_beams for _, las in self._sim], default=1)
+        self.tables = np.zeros((len(self._sim), b_max, 4))
+        normal_at, uniform_at, bias_at = self._slip, 0, 0
+        for row, (j, las) in enumerate(self._sim):
+            m = las.mount
+            a0, inv_inc = las.sweep if las.sweep is not None else (0.0, 0.0)
+            self.lasers_table[row, :t.L_MODEL] = (
+                las.n_beams, normal_at, uniform_at, las.n_uniforms, bias_at, self.scan_at[j],
+                self.scan_at[j], m.x, m.y, m.theta, las.config.motion_distortion, a0, inv_inc,
+                las.cast_range)
+            self.lasers_table[row, t.L_MODEL:] = las.model
+            self.tables[row, :las.n_beams] = las.table
+            normal_at += las.n_normals
+            uniform_at += las.n_uniforms
+            bias_at += las.n_beams
+        self.bias = np.zeros((n, bias_at))
+        self._bias_at = {j: int(self.lasers_table[row, t.L_BIAS_AT])
+                         for row, (j, _) in enumerate(self._sim)}
         self.block = min(n, BLOCK)
-        self.normals = np.zeros((self.block, offset))
-        self.uniforms = np.zeros((self.block, uoffset))
-        self.readings: list[NDArray[np.float64]] = [np.zeros((n, las.geometry.n_beams))
-                                                    for las in lasers]
+        self.normals = np.zeros((self.block, normal_at))
+        self.uniforms = np.zeros((self.block, uniform_at))
+        self.out: Outputs = self.outputs()
         self._other_scans: dict[tuple[int, int], Scan] = {}
         self._grids: dict[int, tuple[Scenario, SegmentGrid]] = {}
         self._groups: list[tuple[SegmentGrid, NDArray[np.int64]]] | None = None
         self._people: set[int] = set()  # robots whose world has people
-        self._no_people: dict[int, tuple[NDArray[Any], ...]] = {}  # no moving segments
-        self._scratch: dict[tuple[int, int], tuple[NDArray[Any], ...]] = {}  # cast buffers
+        self.ranges = np.zeros((n, 4), dtype=np.int64)  # each robot's people, edges in a tick
 
     # -- episodes ----------------------------------------------------------------------
     def _layout(self, k: int, scenario: Scenario, start: Pose2D | None, goal: Any
@@ -142,38 +165,36 @@ class Core:
     def reset_robot(self, k: int, scenario: Scenario, start: Pose2D | None = None,
                     goal: Any = None) -> None:
         """Begin robot ``k``'s episode in ``scenario`` (its generator ``rngs[k]`` is set):
-        draw its layout (``start``/``goal`` override the drawn ones), wheel errors and laser
-        offsets, and zero its wheels, clock and odometry."""
+        draw its layout (``start``/``goal`` override the drawn ones), wheel errors, laser
+        offsets and noise stream, and zero its wheels, clock and odometry."""
         rng = self.rngs[k]
         layout, world = self._layout(k, scenario, start, goal)
         old = self.worlds[k]
         if old is None or old.grid is not world.grid:
-            self._groups = None  # regrouped on the next step
+            self._groups = None  # regrouped on the next tick
         self.scenarios[k], self.layouts[k], self.worlds[k] = scenario, layout, world
         if world.n_movers:
             self._people.add(k)
         else:
             self._people.discard(k)
         errors = self.errors[k] = WheelErrors.draw(self.odometry_config, rng)
-        self.scale[k] = (errors.left_scale, errors.right_scale)
-        self.track[k] = self.robot_config.track_width * errors.track_scale
         for j, las in self._sim:
-            self.bias[j][k] = las.draw_bias(rng)
+            at = self._bias_at[j]
+            self.bias[k, at:at + las.n_beams] = las.draw_bias(rng)
         self.streams[k] = stream_seed(rng)
         s = layout.start
-        self.x[k], self.y[k], self.angle[k] = s.x, s.y, s.theta
-        self.start[k] = (s.x, s.y, s.theta)
-        self.goal[k] = layout.goal
         g = Pose2D(layout.goal[0], layout.goal[1], 0.0).relative_to(s)
         b = POSITION_BOUND
-        self.goal_odom[k] = (min(max(g.x, -b), b), min(max(g.y, -b), b))
+        row = self.body[k]
+        row[:] = 0.0
+        row[[t.X, t.Y, t.ANGLE, t.SCALE, t.SCALE + 1, t.TRACK, t.GOAL, t.GOAL + 1, t.GOAL_ODOM,
+             t.GOAL_ODOM + 1]] = (
+            s.x, s.y, s.theta, errors.left_scale, errors.right_scale,
+            self.robot_config.track_width * errors.track_scale, layout.goal[0], layout.goal[1],
+            min(max(g.x, -b), b), min(max(g.y, -b), b))
+        self.start[k] = (s.x, s.y, s.theta)
         self.certified[k] = layout.certified
         self.redraws[k] = layout.redraws
-        self.velocity[k] = 0.0
-        self.wheels[k] = 0.0
-        self.time[k] = 0.0
-        self.collided[k] = False
-        self.odometry.reset(k)
 
     def _grid_groups(self) -> list[tuple[SegmentGrid, NDArray[np.int64]]]:
         """Robots grouped by the static grid of their world (one group when they share)."""
@@ -196,209 +217,116 @@ class Core:
             if resetting.size:
                 fill(self.streams, resetting, lo, self.normals, self._slip, self.uniforms)
 
-    def step(self, actions: NDArray[np.float64], rows: NDArray[np.int64], lo: int = 0) -> None:
-        """Move robots ``rows`` (of the block from ``lo``) for one control step with wheel
-        commands ``actions`` (len(rows), 2) [m/s] (clipped to the motor limit, then the
-        acceleration limit), and count their odometry. Their draws come first (`draw`)."""
-        c = self.robot_config
-        wheel_speeds(rows, actions, self.wheels, self.scale, self.normals, lo,
-                     self.odometry_config.slip, c.max_wheel_speed, c.max_wheel_accel * self.dt,
-                     self.track, self._v, self._w)
-        people = [k for k in rows.tolist() if k in self._people] if self._people else []
-        before = {k: self.worlds[k].mover_centers.copy() for k in people}
-        for k in people:
-            self.worlds[k].advance_movers(self.dt)
+    def outputs(self) -> Outputs:
+        """Fresh output buffers for every robot (float64, float32, bool), for `tick`."""
+        s64, s32, sb = self._sizes
+        self.out = (np.empty(s64), np.empty(s32, dtype=np.float32), np.empty(sb, dtype=bool))
+        return self.out
+
+    def tick(self, rows: NDArray[np.int64], moves: NDArray[np.bool_],
+             actions: NDArray[np.float64], lo: int = 0) -> None:
+        """Step the robots ``rows[moves]`` (of the block from ``lo``; their draws come
+        first, `draw`) for one control step with wheel commands ``actions`` (len(rows), 2)
+        [m/s] (clipped to the motor limit, then the acceleration limit), and observe every
+        robot of ``rows`` into `out` (for robots just reset: their first observation; their
+        reward is meaningless)."""
+        if self._people:
+            for j in np.flatnonzero(moves).tolist():
+                k = int(rows[j])
+                if k in self._people:
+                    self.worlds[k].advance_movers(self.dt)
+        out64, out32, outb = self.out
         groups = self._grid_groups()
         for grid, group in groups:
-            mine = rows if len(groups) == 1 else np.intersect1d(group, rows, assume_unique=True)
-            if not mine.size:
-                continue
-            boxes, m_lo, m_hi = self._boxes(mine, before)
-            drive(mine, self.x, self.y, self.angle, self._v, self._w, self.dt, c.substeps,
-                  0.5 * c.length, 0.5 * c.width, grid, *boxes, m_lo, m_hi, self.velocity,
-                  self.collided)
-        self.odometry.advance(self.wheels, self.dt, rows)
-        self.time[rows] += self.dt
-
-    def _boxes(self, rows: NDArray[np.int64], before: dict[int, NDArray[np.float64]]
-               ) -> tuple[tuple[NDArray[np.float64], ...], NDArray[np.int64], NDArray[np.int64]]:
-        """People's squares of robots ``rows`` at the start and the end of the step and
-        their half sides, and each robot's range in them (indexed by robot)."""
-        lo = np.zeros(self.n, dtype=np.int64)
-        hi = np.zeros(self.n, dtype=np.int64)
-        if not before:
-            return _NO_BOXES, lo, hi
-        frm, to, half = [], [], []
-        at = 0
-        for k in rows.tolist():
-            if k in before:
-                world = self.worlds[k]
-                frm.append(before[k])
-                to.append(world.mover_centers)
-                half.append(0.5 * world.mover_sizes)
-                lo[k], hi[k] = at, at + world.n_movers
-                at += world.n_movers
-        if not frm:
-            return _NO_BOXES, lo, hi
-        return (np.concatenate(frm), np.concatenate(to), np.concatenate(half)), lo, hi
-
-    # -- sensing -----------------------------------------------------------------------
-    def outputs(self) -> tuple[dict[str, NDArray[Any]], dict[str, Any], NDArray[np.float64]]:
-        """Fresh observation, info and reward arrays for every robot, for `observe`."""
-        n = self.n
-        obs: dict[str, NDArray[Any]] = {
-            ("scan" if j == 0 else f"scan_{j}"): np.empty((n, las.geometry.n_beams), np.float32)
-            for j, las in enumerate(self.lasers)}
-        obs["odometry"] = np.empty((n, 3), dtype=np.float32)
-        obs["goal"] = self.goal_odom.copy()
-        info = {
-            "pose": np.empty((n, 3)),
-            "odom_pose": np.empty((n, 3)),
-            "start_pose": self.start.copy(),
-            "collision": np.empty(n, dtype=bool),
-            "goal_reached": np.empty(n, dtype=bool),
-            "distance_to_goal": np.empty(n),
-            "sim_time": np.empty(n),
-            "certified": self.certified.copy(),
-            "redraws": self.redraws.copy(),
-        }
-        self.readings = [np.empty((n, las.geometry.n_beams)) for las in self.lasers]
-        return obs, info, np.empty(n)
-
-    def observe(self, out: tuple[dict[str, NDArray[Any]], dict[str, Any], NDArray[np.float64]],
-                lo: int = 0, hi: int | None = None) -> None:
-        """Observe the block of robots ``lo:hi`` (at most `block`) after their step or reset
-        into rows ``lo:hi`` of the `outputs` ``out``: observations, info and the reward of the
-        step (see `CorridorEnv`; meaningless for robots just reset). The readings go to
-        ``readings``."""
-        hi = self.n if hi is None else hi
-        obs, info, reward = out
-        odo = self.odometry
-        rc = self.reward_config
-        span = slice(lo, hi)
-        whole = lo == 0 and hi == self.n  # the single env and small batches: no slicing
-
-        def part(a: NDArray[Any]) -> NDArray[Any]:
-            return a if whole else a[span]
-
-        pose = part(info["pose"])
-        distance = part(info["distance_to_goal"])
-        _state(part(self.x), part(self.y), part(self.angle), part(self.goal), part(odo.x),
-               part(odo.y), part(odo.theta), POSITION_BOUND, rc.goal_tolerance,
-               part(self.distance), part(self.collided), rc.progress_weight, rc.time_cost,
-               rc.collision_penalty, pose, part(info["odom_pose"]), part(obs["odometry"]),
-               distance, part(info["goal_reached"]), part(reward))
-        part(self.distance)[:] = distance
-        for j, las in enumerate(self.lasers):
-            scan_obs = part(obs["scan" if j == 0 else f"scan_{j}"])
-            if isinstance(las, SimulatedLMS200):
-                self._simulated(j, las, pose, lo, hi, scan_obs)
+            if len(groups) == 1:
+                mine, mv, act = rows, moves, actions
             else:
-                for k in range(lo, hi):
-                    scan = las.measure(self.worlds[k], Pose2D(*pose[k - lo]),
-                                       float(self.time[k]), self.rngs[k])
-                    self._other_scans[(j, k)] = scan
-                    self.readings[j][k] = scan.ranges
-                    scan_obs[k - lo] = scan.to_observation()
-        part(info["collision"])[:] = part(self.collided)
-        part(info["sim_time"])[:] = part(self.time)
+                pick = np.isin(rows, group)
+                if not pick.any():
+                    continue
+                mine, mv, act = rows[pick], moves[pick], actions[pick]
+            people, moving = self._moving(mine)
+            t.tick(mine, mv, act, lo, self.body, self.params, self.normals, self.uniforms,
+                   self.lasers_table, self.tables, self.bias, grid.frame, grid.cell_start,
+                   grid.cell_items, grid.cell_segments, grid.segments, grid.point_direction,
+                   people, self.ranges, moving, out64, out32, outb, self.at)
+        for j, las in self._others:
+            b = las.geometry.n_beams
+            for k in rows.tolist():
+                p = self.at[t.AT_POSE] + 3 * k
+                scan = las.measure(self.worlds[k], Pose2D(*out64[p:p + 3].tolist()),
+                                   float(self.body[k, t.TIME]), self.rngs[k])
+                self._other_scans[(j, k)] = scan
+                at = self.scan_at[j] + k * b
+                out64[at:at + b] = scan.ranges
+                out32[at:at + b] = scan.to_observation()
 
-    def _simulated(self, j: int, las: SimulatedLMS200, pose: NDArray[np.float64], lo: int,
-                   hi: int, scan_obs: NDArray[np.float32]) -> None:
-        n, b = hi - lo, las.n_beams
-        per_beam = las.config.motion_distortion
-        scratch = self._scratch.get((j, n))
-        if scratch is None:  # buffers for blocks of n robots, reused step after step
-            times = b if per_beam else 1
-            scratch = self._scratch[(j, n)] = (*(np.empty(n * times) for _ in range(4)),
-                                               np.empty((n, times)), np.empty((n, b)),
-                                               np.empty((n, b), dtype=np.int64))
-        px, py, pc, ps, heading, ranges, index = scratch
-        las.sensor_poses(pose, self.velocity if n == self.n else self.velocity[lo:hi],
-                         scratch[:5])
-        groups = self._grid_groups()
-        for grid, group in groups:
-            if len(groups) == 1 and group.size == n:  # everyone shares the walls
-                rows = group
-            else:
-                rows = group[np.searchsorted(group, lo):np.searchsorted(group, hi)]
-            if not rows.size:
-                continue
-            moving, m_lo, m_hi = self._moving_segments(rows)
-            if rows.size == n:
-                args = (px, py, pc, ps)
-            else:
-                local = rows - lo
-                sel = (local[:, None] * b + np.arange(b)).ravel() if per_beam else local
-                args = (px[sel], py[sel], pc[sel], ps[sel])
-            r = ranges if rows.size == n else np.empty((rows.size, b))
-            i = index if rows.size == n else np.empty((rows.size, b), dtype=np.int64)
-            cast_rays(*args, las.beam_cos, las.beam_sin, per_beam, las.cast_range, grid, moving,
-                      m_lo, m_hi, r.reshape(-1), i.reshape(-1), las.sweep,
-                      int((m_hi - m_lo).max()) if self._people else 0)
-            if rows.size != n:
-                ranges[rows - lo], index[rows - lo] = r, i
-        worlds = self.worlds
-
-        def directions(idx: NDArray[np.int64]) -> NDArray[np.float64]:
-            return np.stack([worlds[lo + k].segment_direction(idx[k]) for k in range(n)])
-
-        las.readings(ranges, index, heading, directions, self.normals[:n],
-                     self.uniforms[:n, self._uniform_at[j]], self.bias[j][lo:hi],
-                     self._normal_at[j], out=(self.readings[j][lo:hi], scan_obs))
-
-    def _moving_segments(self, rows: NDArray[np.int64]
-                         ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
-        """The people's edges of robots ``rows`` (point-direction form) and each one's range."""
+    def _moving(self, rows: NDArray[np.int64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The people of robots ``rows`` (centre before and after the step, half side) and
+        their edges, and each robot's range in them (`ranges`)."""
         if not self._people:
-            none = self._no_people.get(rows.size)
-            if none is None:
-                zeros = np.zeros(rows.size, dtype=np.int64)
-                none = self._no_people[rows.size] = (np.zeros((0, 4)), zeros, zeros)
-            return none
-        parts = [self.worlds[k].moving_pd for k in rows.tolist()]
-        counts = np.array([p.shape[0] for p in parts], dtype=np.int64)
+            return _NO_PEOPLE, _NO_MOVING
+        worlds = [self.worlds[k] for k in rows.tolist()]
+        counts = np.array([w.n_movers for w in worlds], dtype=np.int64)
         hi = np.cumsum(counts)
-        lo = hi - counts
-        if len(parts) == 1:
-            return parts[0], lo, hi
-        return (np.concatenate(parts) if hi[-1] else np.zeros((0, 4))), lo, hi
+        self.ranges[rows, 0] = hi - counts
+        self.ranges[rows, 1] = hi
+        self.ranges[rows, 2] = 4 * (hi - counts)
+        self.ranges[rows, 3] = 4 * hi
+        if len(worlds) == 1:
+            return worlds[0].people, worlds[0].moving_pd
+        if not hi[-1]:
+            return _NO_PEOPLE, _NO_MOVING
+        return (np.concatenate([w.people for w in worlds]),
+                np.concatenate([w.moving_pd for w in worlds]))
+
+    # -- reading the outputs -----------------------------------------------------------
+    def readings(self, j: int) -> NDArray[np.float64]:
+        """Laser ``j``'s latest REP-117 ranges of every robot, (n, B) [m]."""
+        b = self.lasers[j].geometry.n_beams
+        at = self.scan_at[j]
+        return self.out[0][at:at + self.n * b].reshape(self.n, b)
 
     def scan(self, j: int, k: int) -> Scan:
         """Laser ``j``'s latest scan of robot ``k`` as a REP-117 `Scan`."""
         las = self.lasers[j]
         if isinstance(las, SimulatedLMS200):
-            return las.scan(self.readings[j][k], float(self.time[k]))
+            at = self.scan_at[j] + k * las.n_beams
+            return las.scan(self.out[0][at:at + las.n_beams], float(self.body[k, t.TIME]))
         return self._other_scans[(j, k)]
+
+    def views(self) -> tuple[dict[str, NDArray[Any]], dict[str, NDArray[Any]], NDArray[np.float64]]:
+        """The latest outputs as the vector env's observation dict, info dict (REP-117 scans
+        under ``scan``, ``scan_1``, ...) and rewards, (n, ...) arrays each."""
+        out64, out32, outb = self.out
+        n, at = self.n, self.at
+        obs: dict[str, NDArray[Any]] = {}
+        info: dict[str, NDArray[Any]] = {}
+        for j, las in enumerate(self.lasers):
+            b, a = las.geometry.n_beams, self.scan_at[j]
+            key = "scan" if j == 0 else f"scan_{j}"
+            obs[key] = out32[a:a + n * b].reshape(n, b)
+            info[key] = out64[a:a + n * b].reshape(n, b)
+        obs["odometry"] = out32[at[t.AT_ODOM_OBS]:at[t.AT_ODOM_OBS] + 3 * n].reshape(n, 3)
+        obs["goal"] = out32[at[t.AT_GOAL_OBS]:at[t.AT_GOAL_OBS] + 2 * n].reshape(n, 2)
+        info.update({
+            "pose": out64[at[t.AT_POSE]:at[t.AT_POSE] + 3 * n].reshape(n, 3),
+            "odom_pose": out64[at[t.AT_ODOM]:at[t.AT_ODOM] + 3 * n].reshape(n, 3),
+            "start_pose": self.start.copy(),
+            "collision": outb[at[t.AT_COLLISION]:at[t.AT_COLLISION] + n],
+            "goal_reached": outb[at[t.AT_REACHED]:at[t.AT_REACHED] + n],
+            "distance_to_goal": out64[at[t.AT_DISTANCE]:at[t.AT_DISTANCE] + n],
+            "sim_time": out64[at[t.AT_TIME]:at[t.AT_TIME] + n],
+            "certified": self.certified.copy(),
+            "redraws": self.redraws.copy(),
+        })
+        return obs, info, out64[at[t.AT_REWARD]:at[t.AT_REWARD] + n]
 
     def pose(self, k: int) -> Pose2D:
         """Robot ``k``'s true pose (world frame)."""
-        a = float(self.angle[k])
-        return Pose2D.checked(float(self.x[k]), float(self.y[k]),
+        a = float(self.body[k, t.ANGLE])
+        return Pose2D.checked(float(self.body[k, t.X]), float(self.body[k, t.Y]),
                               a if -math.pi < a <= math.pi else wrap(a))
 
     def __repr__(self) -> str:
         return f"Core(n={self.n}, lasers={len(self.lasers)})"
-
-
-@njit(cache=True, error_model="numpy")
-def _state(x, y, angle, goal, ox, oy, otheta, bound, tolerance, previous, collided, progress,
-           time_cost, penalty, pose, odom_pose, odom_obs, distance, reached, reward):
-    """The robots' true poses (headings wrapped), odometry poses and observations (positions
-    clipped to +/- ``bound``), distances to the goal, whether it is reached, and the reward
-    ``progress * (previous - distance) - time_cost - penalty * collided``."""
-    for k in range(x.shape[0]):
-        a = angle[k]
-        pose[k, 0] = x[k]
-        pose[k, 1] = y[k]
-        pose[k, 2] = a if -math.pi < a <= math.pi else wrap(a)
-        odom_pose[k, 0] = ox[k]
-        odom_pose[k, 1] = oy[k]
-        odom_pose[k, 2] = otheta[k]
-        odom_obs[k, 0] = min(max(ox[k], -bound), bound)
-        odom_obs[k, 1] = min(max(oy[k], -bound), bound)
-        odom_obs[k, 2] = otheta[k]
-        d = math.hypot(goal[k, 0] - x[k], goal[k, 1] - y[k])
-        distance[k] = d
-        reached[k] = d <= tolerance
-        reward[k] = progress * (previous[k] - d) - time_cost - (penalty if collided[k] else 0.0)

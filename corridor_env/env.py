@@ -19,6 +19,16 @@ from corridor_env.laser_source import LaserSource, ScanGeometry, resolve_laser
 from corridor_env.lms200_model import LMS200Config, SimulatedLMS200
 from corridor_env.odometry import WheelErrors
 from corridor_env.scenarios import DEFAULT_LASERS, Scenario, load, with_start_goal
+from corridor_env.tick import (
+    AT_COLLISION,
+    AT_DISTANCE,
+    AT_GOAL_OBS,
+    AT_ODOM_OBS,
+    AT_POSE,
+    AT_REACHED,
+    AT_REWARD,
+    AT_TIME,
+)
 from corridor_env.world import World
 
 __all__ = ["CorridorEnv", "RewardConfig", "RESET_OPTIONS", "POSITION_BOUND", "START_TRIES",
@@ -27,6 +37,9 @@ __all__ = ["CorridorEnv", "RewardConfig", "RESET_OPTIONS", "POSITION_BOUND", "ST
 RESET_OPTIONS = ("scenario", "start", "goal")
 _FIRST = np.zeros(1, dtype=np.int64)
 _NONE = np.zeros(0, dtype=np.int64)
+_MOVE = np.ones(1, dtype=bool)
+_STAY = np.zeros(1, dtype=bool)
+_STILL = np.zeros((1, 2))
 
 
 def reset_pose(value: Any, what: str) -> Pose2D:
@@ -172,6 +185,12 @@ class CorridorEnv(gymnasium.Env):
         self.action_space, self.observation_space = single_spaces(self.robot_config, self.lasers)
         self.core = Core(1, self.lasers, self.robot_config, self.odometry_config,
                          self.reward_config, self.dt)
+        at = self.core.at  # one robot: the observation's parts in the float32 buffer
+        self._obs_slices = [
+            ("scan" if j == 0 else f"scan_{j}", a, las.geometry.n_beams)
+            for j, (las, a) in enumerate(zip(self.lasers, self.core.scan_at, strict=True))]
+        self._obs_slices += [("odometry", int(at[AT_ODOM_OBS]), 3),
+                             ("goal", int(at[AT_GOAL_OBS]), 2)]
         self._renderer = None
 
     # -- episode -------------------------------------------------------------------------
@@ -188,9 +207,9 @@ class CorridorEnv(gymnasium.Env):
         core.rngs[0] = self.np_random
         core.reset_robot(0, self.scenario, start, options.get("goal"))
         core.draw(_NONE, _FIRST)
-        out = core.outputs()
-        core.observe(out)
-        obs, info = self._one(out[0], out[1])
+        core.outputs()
+        core.tick(_FIRST, _STAY, _STILL)
+        obs, info = self._one()
         if self.render_mode == "human":
             self.render()
         return obs, info
@@ -213,33 +232,36 @@ class CorridorEnv(gymnasium.Env):
         core = self.core
         core.rngs[0] = self.np_random
         core.draw(_FIRST, _NONE)
-        core.step(a, _FIRST)
-        out = core.outputs()
-        core.observe(out)
-        reward = float(out[2][0])
-        obs, info = self._one(out[0], out[1])
+        core.outputs()
+        core.tick(_FIRST, _MOVE, a)
+        obs, info = self._one()
+        reward = float(core.out[0][core.at[AT_REWARD]])
         terminated = info["collision"] or info["goal_reached"]
         if self.render_mode == "human":
             self.render()
         return obs, reward, terminated, False, info
 
-    def _one(self, obs: dict[str, np.ndarray], info: dict[str, Any]
-             ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-        """Row 0 of the core's arrays as this env's observation and info."""
+    def _one(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """The core's latest outputs (one robot) as this env's observation and info: views
+        of the fresh buffers, built by hand (profiled: half of the old step's Python)."""
         core = self.core
+        out64, out32, outb = core.out
+        at = core.at
+        obs = {key: out32[a:a + b] for key, a, b in self._obs_slices}
         scans = tuple(core.scan(j, 0) for j in range(len(self.lasers)))
-        return {key: value[0] for key, value in obs.items()}, {
-            "pose": Pose2D.checked(*info["pose"][0].tolist()),
-            "odom_pose": Pose2D.checked(*info["odom_pose"][0].tolist()),
+        pose = out64[at[AT_POSE]:at[AT_POSE] + 6].tolist()  # the pose, then the odometry pose
+        return obs, {
+            "pose": Pose2D.checked(pose[0], pose[1], pose[2]),
+            "odom_pose": Pose2D.checked(pose[3], pose[4], pose[5]),
             "start_pose": core.layouts[0].start,
             "scan": scans[0],
             "scans": scans,
-            "collision": bool(info["collision"][0]),
-            "goal_reached": bool(info["goal_reached"][0]),
-            "distance_to_goal": float(info["distance_to_goal"][0]),
-            "sim_time": float(info["sim_time"][0]),
-            "certified": bool(info["certified"][0]),
-            "redraws": int(info["redraws"][0]),
+            "collision": bool(outb[at[AT_COLLISION]]),
+            "goal_reached": bool(outb[at[AT_REACHED]]),
+            "distance_to_goal": float(out64[at[AT_DISTANCE]]),
+            "sim_time": float(out64[at[AT_TIME]]),
+            "certified": bool(core.certified[0]),
+            "redraws": int(core.redraws[0]),
         }
 
     # -- state ---------------------------------------------------------------------------

@@ -69,6 +69,16 @@ class SimulatedLMS200:
         self.cast_range = c.range_max + 1.0  # [m] noise may pull a slightly farther hit in range
         self.scan_time = REVOLUTION_S * c.revolutions
         self.time_increment = REVOLUTION_S / 360.0 * c.resolution_deg
+        self.model = np.zeros(9)  # `model_scan`'s numbers (SIGMA, STEP, ...)
+        self.model[[SIGMA, STEP, RANGE_MAX, MIXED_P, MIXED_EDGE, WEAK_P, GRAZING_P, COS_GRAZING,
+                    DAZZLE_P]] = (c.sigma, c.range_step, c.range_max, c.mixed_pixel_probability,
+                                  c.mixed_pixel_edge, c.weak_echo_probability,
+                                  c.grazing_weak_echo_probability, self._cos_grazing,
+                                  c.dazzle_probability)
+        self.model.flags.writeable = False
+        # per beam: direction cos, sin in the sensor frame, angle [rad], firing time [s]
+        self.table = np.column_stack([self.beam_cos, self.beam_sin, self._angles, self._times])
+        self.table.flags.writeable = False
 
     @property
     def geometry(self) -> ScanGeometry:
@@ -149,40 +159,23 @@ class SimulatedLMS200:
     def readings(self, ranges: NDArray[np.float64], index: NDArray[np.int64],
                  heading: NDArray[np.float64], directions: Any, normals: NDArray[np.float64],
                  uniforms: NDArray[np.float64], bias: NDArray[np.float64], at: int = 0,
-                 out: tuple[NDArray[np.float64], NDArray[np.float32]] | None = None,
                  ) -> tuple[NDArray[np.float64], NDArray[np.float32]]:
         """Turn exact distances (n, B) into LMS readings: REP-117 ranges (float64) and the
-        env's bounded observation (float32, invalid -> ``range_max``).
+        env's bounded observation (float32, invalid -> ``range_max``), by `model_scan`.
 
         ``index`` are the hit segment indices, ``heading`` the sensor headings [rad] (n, 1)
         or (n, B), ``directions(index)`` the unit directions (n, B, 2) of the hit segments
         (for the incidence of weak echoes); ``normals[:, at:at + n_normals]`` and
         ``uniforms`` (n, `n_uniforms`) the scans' random numbers; ``bias`` (n, B) the
-        systematic offsets [m]. ``ranges`` may be modified (mixed pixels). ``out``: the two
-        arrays to write (default fresh ones).
+        systematic offsets [m]. ``ranges`` may be modified (mixed pixels).
         """
         c = self.config
-        b = self.n_beams
-        u = 0
-        if c.mixed_pixel_probability > 0.0:
-            _mix_edges(ranges, np.isfinite(ranges), c.mixed_pixel_edge, c.mixed_pixel_probability,
-                       uniforms[:, :b - 1], uniforms[:, b - 1:2 * (b - 1)])
-            u = 2 * (b - 1)
-        invalid = np.zeros(ranges.shape, dtype=np.bool_)
-        if c.weak_echo_probability > 0.0 or c.grazing_weak_echo_probability > 0.0:
-            d = directions(index)
-            a = self._angles + heading  # world direction of each beam
-            # |sin| of the beam-to-surface angle = cos of the incidence angle
-            cos_inc = np.abs(np.cos(a) * d[..., 1] - np.sin(a) * d[..., 0])
-            p = np.where(cos_inc < self._cos_grazing, c.grazing_weak_echo_probability,
-                         c.weak_echo_probability)
-            invalid |= (uniforms[:, u:u + b] < p) & np.isfinite(ranges)  # weak echo (1FFBh)
-            u += b
-        if c.dazzle_probability > 0.0:
-            invalid |= uniforms[:, u:u + b] < c.dazzle_probability  # dazzle (1FFEh)
-        r, obs = out if out is not None else (np.empty(ranges.shape),
-                                              np.empty(ranges.shape, dtype=np.float32))
-        _quantize(ranges, bias, normals, at, c.sigma, c.range_step, c.range_max, invalid, r, obs)
+        weak = c.weak_echo_probability > 0.0 or c.grazing_weak_echo_probability > 0.0
+        d = directions(index) if weak else np.zeros(ranges.shape + (2,))
+        r = np.empty(ranges.shape)
+        obs = np.empty(ranges.shape, dtype=np.float32)
+        _model(ranges, np.ascontiguousarray(d, dtype=np.float64), heading, self._angles,
+               normals, at, uniforms, bias, self.model, r, obs)
         return r, obs
 
     def scan(self, ranges: NDArray[np.float64], stamp: float) -> Scan:
@@ -210,59 +203,87 @@ class SimulatedLMS200:
         return self.measure_with_observation(world, pose, stamp, rng)[0]
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def sensor_pose(x, y, theta, vx, vy, omega, t, moving, mx, my, mt):
+    """Where a beam fired ``t`` [s] into the sweep is cast from: the robot's pose (x, y,
+    theta), moved on at its velocity (vx, vy, omega) when ``moving``, composed with the mount
+    (mx, my, mt): (px, py, cos, sin of the beam frame's heading, the heading [rad])."""
+    th = theta + omega * t if moving else theta
+    c, s = math.cos(th), math.sin(th)
+    px = (x + vx * t if moving else x) + c * mx - s * my
+    py = (y + vy * t if moving else y) + s * mx + c * my
+    h = th + mt
+    return px, py, math.cos(h), math.sin(h), h
+
+
 @njit(cache=True, error_model="numpy")
 def _sensor_poses(pose, velocity, mx, my, mt, times, px, py, pc, ps, heading):
-    """Sensor poses of scan g at firing times ``times`` (one: no motion over the sweep):
-    the robot's pose moved on at its velocity, composed with the mount (mx, my, mt)."""
+    """`sensor_pose` of scan g at firing times ``times`` (one: no motion over the sweep)."""
     n_t = times.shape[0]
     for g in range(pose.shape[0]):
         for b in range(n_t):
-            t = times[b]
-            th = pose[g, 2] + velocity[g, 2] * t if n_t > 1 else pose[g, 2]
-            c, s = math.cos(th), math.sin(th)
             i = g * n_t + b
-            x = pose[g, 0] + velocity[g, 0] * t if n_t > 1 else pose[g, 0]
-            y = pose[g, 1] + velocity[g, 1] * t if n_t > 1 else pose[g, 1]
-            px[i] = x + c * mx - s * my
-            py[i] = y + s * mx + c * my
-            h = th + mt
-            heading[g, b] = h
-            pc[i] = math.cos(h)
-            ps[i] = math.sin(h)
+            px[i], py[i], pc[i], ps[i], heading[g, b] = sensor_pose(
+                pose[g, 0], pose[g, 1], pose[g, 2], velocity[g, 0], velocity[g, 1],
+                velocity[g, 2], times[b], n_t > 1, mx, my, mt)
+
+
+# `SimulatedLMS200.model`: the sensor model's numbers, in this order
+SIGMA, STEP, RANGE_MAX, MIXED_P, MIXED_EDGE, WEAK_P, GRAZING_P, COS_GRAZING, DAZZLE_P = range(9)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def model_scan(ranges, directions, heading, angles, normals, uniforms, bias, p, out_r, out_obs,
+               scratch):
+    """One scan's readings from its exact distances ``ranges`` (B,) (modified: mixed pixels):
+    REP-117 ranges into ``out_r`` and the bounded observation into ``out_obs``.
+
+    ``directions`` (B, 2) the unit directions of the hit segments (read for weak echoes
+    only), ``heading`` (1,) or (B,) the sensor heading(s) [rad], ``angles`` the beam angles,
+    ``normals`` (B,) (read when sigma > 0) and ``uniforms`` (`n_uniforms`,) the scan's
+    random numbers, ``bias`` (B,) the systematic offsets [m], ``p`` the model's numbers
+    (`SimulatedLMS200.model`), ``scratch`` (B,) work space. Mixed pixels: where neighbours
+    straddle a depth jump of more than the edge, the far beam, when its draw is below the
+    probability, reads ``near + w (far - near)`` (pairs judged on the exact distances;
+    a beam that is the far one of both its pairs takes the mix of the pair on its right)."""
+    n = ranges.shape[0]
+    u = 0
+    if p[MIXED_P] > 0.0:
+        scratch[:] = ranges
+        for side in range(2):  # the far beam on the right first, then on the left
+            for b in range(n - 1):
+                a, c = scratch[b], scratch[b + 1]
+                if math.isfinite(a) and math.isfinite(c):
+                    near, far = min(a, c), max(a, c)
+                    if (far - near > p[MIXED_EDGE] and uniforms[b] < p[MIXED_P]
+                            and (c >= a) == (side == 0)):
+                        ranges[b + 1 - side] = near + uniforms[n - 1 + b] * (far - near)
+        u = 2 * (n - 1)
+    weak = p[WEAK_P] > 0.0 or p[GRAZING_P] > 0.0
+    dazzle_at = u + n if weak else u
+    sigma = p[SIGMA]
+    for b in range(n):
+        t = ranges[b]
+        bad = False
+        if weak:  # |sin| of the beam-to-surface angle = cos of the incidence angle
+            a = angles[b] + heading[b if heading.shape[0] > 1 else 0]
+            cos_inc = abs(math.cos(a) * directions[b, 1] - math.sin(a) * directions[b, 0])
+            chance = p[GRAZING_P] if cos_inc < p[COS_GRAZING] else p[WEAK_P]
+            bad = uniforms[u + b] < chance and math.isfinite(t)  # weak echo (1FFBh)
+        if p[DAZZLE_P] > 0.0:
+            bad = bad or uniforms[dazzle_at + b] < p[DAZZLE_P]  # dazzle (1FFEh)
+        e = sigma * normals[b] if sigma > 0.0 else 0.0
+        v = math.floor((t + bias[b] + e) / p[STEP] + 0.5) * p[STEP]
+        v = 0.0 if v < 0.0 else v
+        ok = math.isfinite(t) and v <= p[RANGE_MAX] and not bad
+        out_r[b] = math.nan if bad else (v if ok else math.inf)
+        out_obs[b] = v if ok else p[RANGE_MAX]
 
 
 @njit(cache=True, error_model="numpy")
-def _quantize(true_r, bias, normals, at, sigma, step, range_max, invalid, out_r, out_obs):
-    """Readings from exact ranges (n, B): add the systematic offset and the noise
-    ``sigma * normals[g, at + b]`` (read only when ``sigma > 0``), round to the range step,
-    clamp at 0; no hit or beyond ``range_max`` -> +inf, ``invalid`` -> nan; the observation
-    reads ``range_max`` for both. Element by element, so a scan gets the same bits alone
-    and in a batch."""
-    for g in range(true_r.shape[0]):
-        for b in range(true_r.shape[1]):
-            t = true_r[g, b]
-            e = sigma * normals[g, at + b] if sigma > 0.0 else 0.0
-            v = math.floor((t + bias[g, b] + e) / step + 0.5) * step
-            v = 0.0 if v < 0.0 else v
-            bad = invalid[g, b]
-            ok = math.isfinite(t) and v <= range_max and not bad
-            out_r[g, b] = math.nan if bad else (v if ok else math.inf)
-            out_obs[g, b] = v if ok else range_max
-
-
-def _mix_edges(ranges: NDArray[np.float64], hit: NDArray[np.bool_], edge: float, p: float,
-               draw: NDArray[np.float64], w: NDArray[np.float64]) -> None:
-    """Where neighbouring beams straddle a depth jump of more than ``edge`` [m], replace
-    the far beam, when its uniform ``draw`` < ``p``, by the mix ``near + w (far - near)``."""
-    both = hit[..., :-1] & hit[..., 1:]
-    near = np.where(both, np.minimum(ranges[..., :-1], ranges[..., 1:]), 0.0)
-    far = np.where(both, np.maximum(ranges[..., :-1], ranges[..., 1:]), 0.0)
-    chosen = (far - near > edge) & (draw < p)
-    if not chosen.any():
-        return
-    mixed = near + w * (far - near)
-    far_is_right = ranges[..., 1:] >= ranges[..., :-1]
-    right = ranges[..., 1:]
-    left = ranges[..., :-1]
-    right[chosen & far_is_right] = mixed[chosen & far_is_right]
-    left[chosen & ~far_is_right] = mixed[chosen & ~far_is_right]
+def _model(ranges, directions, heading, angles, normals, at, uniforms, bias, p, out_r, out_obs):
+    """`model_scan` for each scan g (rows of the arrays; ``normals[g, at:]``)."""
+    scratch = np.empty(ranges.shape[1])
+    for g in range(ranges.shape[0]):
+        model_scan(ranges[g], directions[g], heading[g], angles, normals[g, at:], uniforms[g],
+                   bias[g], p, out_r[g], out_obs[g], scratch)

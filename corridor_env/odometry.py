@@ -5,9 +5,10 @@ whole ticks of that rotation (``encoder_ticks`` per wheel revolution). The true 
 speed differs: each wheel's true diameter is off by a relative error drawn once per
 episode, the true track width likewise, and every control step each wheel slips by a
 random fraction. Dead reckoning integrates the tick counts with the *nominal* wheel
-radius and track width, so all of these errors show up as drift. `Odometry` keeps the
-counters of ``n`` robots as arrays (the simulation core steps all robots at once; one
-robot is ``n = 1``). All draws come from the generator passed in (a robot's own).
+radius and track width, so all of these errors show up as drift. `reckon` is one
+robot's step of it (the simulation core's `corridor_env.tick` runs it on its packed
+state); `Odometry` keeps the counters of ``n`` robots as arrays and steps them with the
+same `reckon`. All draws come from the generator passed in (a robot's own).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from numpy.typing import NDArray
 from corridor_env.config import OdometryConfig
 from corridor_env.geometry import Pose2D
 
-__all__ = ["OdometryConfig", "WheelErrors", "Odometry", "wrap"]
+__all__ = ["OdometryConfig", "WheelErrors", "Odometry", "reckon", "wrap"]
 
 
 @dataclass(frozen=True)
@@ -87,25 +88,30 @@ def _dead_reckon(rows, speeds, ticks_per_speed, metres_per_tick, track, exact, t
                  theta):
     for j in range(rows.shape[0]):
         r = rows[j]
-        d0 = _count(r, 0, speeds, ticks_per_speed, metres_per_tick, exact, ticks)
-        d1 = _count(r, 1, speeds, ticks_per_speed, metres_per_tick, exact, ticks)
-        ds = 0.5 * (d0 + d1)
-        dth = (d1 - d0) / track
-        mid = theta[r] + 0.5 * dth
-        x[r] += ds * math.cos(mid)
-        y[r] += ds * math.sin(mid)
-        a = theta[r] + dth  # wrapped to (-pi, pi]
-        theta[r] = a if -math.pi < a <= math.pi else wrap(a)
+        (exact[r, 0], exact[r, 1], ticks[r, 0], ticks[r, 1], x[r], y[r], theta[r]) = reckon(
+            speeds[r, 0], speeds[r, 1], exact[r, 0], exact[r, 1], ticks[r, 0], ticks[r, 1], x[r],
+            y[r], theta[r], ticks_per_speed, metres_per_tick, track)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _count(r, side, speeds, ticks_per_speed, metres_per_tick, exact, ticks):
-    """Turn wheel ``side`` of robot r on; the distance [m] of its newly counted ticks."""
-    exact[r, side] += speeds[r, side] * ticks_per_speed
-    t = math.floor(exact[r, side])
-    d = (t - ticks[r, side]) * metres_per_tick
-    ticks[r, side] = t
-    return d
+def reckon(left, right, exact_l, exact_r, tick_l, tick_r, x, y, theta, ticks_per_speed,
+           metres_per_tick, track):
+    """One robot's encoders and dead reckoning over one step at nominal wheel speeds
+    ``left``, ``right`` [m/s]: the new (exact wheel angles, whole tick counts [ticks], x, y
+    [m], theta [rad])."""
+    exact_l += left * ticks_per_speed
+    exact_r += right * ticks_per_speed
+    t_l = math.floor(exact_l)
+    t_r = math.floor(exact_r)
+    d0 = (t_l - tick_l) * metres_per_tick
+    d1 = (t_r - tick_r) * metres_per_tick
+    ds = 0.5 * (d0 + d1)
+    dth = (d1 - d0) / track
+    mid = theta + 0.5 * dth
+    x += ds * math.cos(mid)
+    y += ds * math.sin(mid)
+    a = theta + dth  # wrapped to (-pi, pi]
+    return exact_l, exact_r, t_l, t_r, x, y, (a if -math.pi < a <= math.pi else wrap(a))
 
 
 @njit(cache=True, error_model="numpy")

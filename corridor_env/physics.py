@@ -7,8 +7,10 @@ its new pose is tested against the world's wall segments (those in the grid cell
 the box) and the people's boxes (where they are at the end of the substep): any overlap,
 touching included, is a contact. A move into a contact is not made, so a robot pushing
 into a wall or a person stays where it was while its wheels keep turning, and the step
-reports the contact (the env ends the episode on it). One numba kernel steps all robots
-that share a static grid; each robot's people are its own (``m_lo``/``m_hi``).
+reports the contact (the env ends the episode on it). `wheel` (the wheel limits and
+slip) and `substeps` (one robot's step) are the inline pieces the simulation core's
+`corridor_env.tick` runs; `wheel_speeds` and `drive` run them over robots' separate
+arrays; each robot's people are its own (``m_lo``/``m_hi``).
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from numpy.typing import NDArray
 
 from corridor_env.raycast import SegmentGrid
 
-__all__ = ["wheel_speeds", "drive", "box_touches"]
+__all__ = ["wheel_speeds", "drive", "box_touches", "wheel", "substeps"]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -90,57 +92,68 @@ def _touches(cx, cy, theta, hl, hw, x0, y0, cell, nx, ny, cell_start, cell_items
     return False
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def substeps(px, py, pa, v, w, h, substeps, hl, hw, x0, y0, cell, nx, ny, cell_start,
+             cell_items, segs, movers_from, movers_to, half, m_lo, m_hi, scratch):
+    """One robot's control step from (px, py, pa) at forward speed ``v``, turn rate ``w``
+    in ``substeps`` of ``h`` [s] (see the module docstring; its people are rows
+    ``m_lo:m_hi``): (x, y, angle, vx, vy, omega of the last substep, touched)."""
+    vx = vy = om = 0.0
+    hit = False
+    for sub in range(substeps):
+        f = (sub + 1) / substeps  # the movers' share of their step at this substep's end
+        for m in range(m_lo, m_hi):
+            scratch[m, 0] = movers_from[m, 0] + f * (movers_to[m, 0] - movers_from[m, 0])
+            scratch[m, 1] = movers_from[m, 1] + f * (movers_to[m, 1] - movers_from[m, 1])
+        mid = pa + 0.5 * w * h
+        ux = v * math.cos(mid)
+        uy = v * math.sin(mid)
+        nx_, ny_, na = px + ux * h, py + uy * h, pa + w * h
+        if _touches(nx_, ny_, na, hl, hw, x0, y0, cell, nx, ny, cell_start, cell_items,
+                    segs, scratch, half, m_lo, m_hi):
+            hit = True
+            vx = vy = om = 0.0
+        else:
+            px, py, pa = nx_, ny_, na
+            vx, vy, om = ux, uy, w
+    return px, py, pa, vx, vy, om, hit
+
+
 @njit(cache=True, error_model="numpy")
-def _drive(rows, x, y, angle, v, w, h, substeps, hl, hw, x0, y0, cell, nx, ny, cell_start,
+def _drive(rows, x, y, angle, v, w, h, n_sub, hl, hw, x0, y0, cell, nx, ny, cell_start,
            cell_items, segs, movers_from, movers_to, half, m_lo, m_hi, velocity, touched,
            scratch):
     for j in range(rows.shape[0]):
         r = rows[j]
-        px, py, pa = x[r], y[r], angle[r]
-        vx = vy = om = 0.0
-        hit = False
-        for sub in range(substeps):
-            f = (sub + 1) / substeps  # the movers' share of their step at this substep's end
-            for m in range(m_lo[r], m_hi[r]):
-                scratch[m, 0] = movers_from[m, 0] + f * (movers_to[m, 0] - movers_from[m, 0])
-                scratch[m, 1] = movers_from[m, 1] + f * (movers_to[m, 1] - movers_from[m, 1])
-            mid = pa + 0.5 * w[r] * h
-            ux = v[r] * math.cos(mid)
-            uy = v[r] * math.sin(mid)
-            nx_, ny_, na = px + ux * h, py + uy * h, pa + w[r] * h
-            if _touches(nx_, ny_, na, hl, hw, x0, y0, cell, nx, ny, cell_start, cell_items,
-                        segs, scratch, half, m_lo[r], m_hi[r]):
-                hit = True
-                vx = vy = om = 0.0
-            else:
-                px, py, pa = nx_, ny_, na
-                vx, vy, om = ux, uy, w[r]
-        x[r], y[r], angle[r] = px, py, pa
+        x[r], y[r], angle[r], vx, vy, om, touched[r] = substeps(
+            x[r], y[r], angle[r], v[r], w[r], h, n_sub, hl, hw, x0, y0, cell, nx, ny,
+            cell_start, cell_items, segs, movers_from, movers_to, half, m_lo[r], m_hi[r],
+            scratch)
         velocity[r, 0], velocity[r, 1], velocity[r, 2] = vx, vy, om
-        touched[r] = hit
 
 
 @njit(cache=True, error_model="numpy")
 def _wheel_speeds(rows, actions, wheels, scale, normals, lo, slip, vmax, dv, track, v, w):
     for j in range(rows.shape[0]):
         r = rows[j]
-        g0 = _ground(actions[j, 0], r, 0, wheels, scale, normals, lo, slip, vmax, dv)
-        g1 = _ground(actions[j, 1], r, 1, wheels, scale, normals, lo, slip, vmax, dv)
+        wheels[r, 0], g0 = wheel(actions[j, 0], wheels[r, 0], scale[r, 0], normals[r - lo, 0],
+                                 slip, vmax, dv)
+        wheels[r, 1], g1 = wheel(actions[j, 1], wheels[r, 1], scale[r, 1], normals[r - lo, 1],
+                                 slip, vmax, dv)
         v[r] = (g0 + g1) / 2.0
         w[r] = (g1 - g0) / track[r]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _ground(command, r, side, wheels, scale, normals, lo, slip, vmax, dv):
-    """Wheel ``side`` of robot r: the new nominal speed (stored) and its ground speed."""
+def wheel(command, now, scale, normal, slip, vmax, dv):
+    """One wheel: (its new nominal speed, its ground speed) from the ``command`` [m/s], its
+    speed ``now``, its true/nominal diameter ``scale`` and its slip draw ``normal``."""
     target = min(max(command, -vmax), vmax)  # the motor limit
-    now = wheels[r, side]
     speed = min(max(target, now - dv), now + dv)  # the acceleration limit
-    wheels[r, side] = speed
-    g = speed * scale[r, side]
+    g = speed * scale
     if slip > 0.0:  # a wheel loses |N(0, slip)| of its motion, at most all of it
-        g = g * max(1.0 - abs(normals[r - lo, side]) * slip, 0.0)
-    return g
+        g = g * max(1.0 - abs(normal) * slip, 0.0)
+    return speed, g
 
 
 def wheel_speeds(rows: NDArray[np.int64], actions: NDArray[np.float64],

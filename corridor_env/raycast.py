@@ -27,7 +27,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["SegmentGrid", "cast_rays", "uniform_beams", "to_point_direction", "NO_SEGMENT"]
+__all__ = ["SegmentGrid", "cast_rays", "uniform_beams", "to_point_direction", "NO_SEGMENT",
+           "scan_grid", "scan_sweep", "SWEEP_SEGMENTS_PER_BEAM"]
 
 NO_SEGMENT = -1
 _NO_IDS = np.zeros(0, dtype=np.int64)
@@ -199,7 +200,7 @@ def _cast_all_source(px, py, pc, ps, beam_c, beam_s, per_beam, max_range, n_stat
 _cast_all = njit(cache=True, error_model="numpy")(_cast_all_source)
 
 _SECTOR_GUARD = 0.01  # [rad] a segment subtending within this of a half turn: test every beam
-_SWEEP_SEGMENTS_PER_BEAM = 0.75  # the sweep beats the grid below this many segments per beam
+SWEEP_SEGMENTS_PER_BEAM = 0.75  # the sweep beats the grid below this many segments per beam
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -389,6 +390,9 @@ class SegmentGrid:
         )
         # each cell's segments copied contiguously (point-direction form): no indirection
         self.cell_segments = np.ascontiguousarray(self.point_direction[self.cell_items])
+        # the grid's numbers in one array, for kernels: x0, y0, cell, nx, ny, segments
+        self.frame = np.array([self.x0, self.y0, self.cell, self.nx, self.ny, m], dtype=np.float64)
+        self.frame.flags.writeable = False
 
     def cast(
         self,
@@ -456,7 +460,7 @@ def cast_rays(
     n_beams = beam_c.shape[0]
     if sweep is not None and not per_beam and m_lo.shape[0]:
         n_moving = int((m_hi - m_lo).max()) if max_moving is None else max_moving
-        if grid.segments.shape[0] + n_moving <= _SWEEP_SEGMENTS_PER_BEAM * n_beams:
+        if grid.segments.shape[0] + n_moving <= SWEEP_SEGMENTS_PER_BEAM * n_beams:
             _sweep(px, py, pc, ps, beam_c, beam_s, sweep[0], sweep[1], max_range,
                    grid.point_direction, moving, m_lo, m_hi, out_range, out_index)
             return

@@ -156,12 +156,14 @@ class CorridorVectorEnv(VectorEnv):
             core.reset_robot(k, core.scenarios[k] or self.scenario, pose, goal[k])
         self._steps[rows] = 0
         self._pending[rows] = False
-        out = core.outputs()
+        core.outputs()
         for lo in range(0, n, core.block):
             hi = min(lo + core.block, n)
             core.draw(_NONE, rows[(rows >= lo) & (rows < hi)], lo)
-            core.observe(out, lo, hi)
-        return out[0], self._info(out[1])
+            core.tick(core.everyone[lo:hi], np.zeros(hi - lo, dtype=bool), np.zeros((hi - lo, 2)),
+                      lo)
+        obs, info, _ = core.views()
+        return obs, self._info(info)
 
     def _check_actions(self, actions: Any) -> np.ndarray:
         try:
@@ -184,16 +186,17 @@ class CorridorVectorEnv(VectorEnv):
         for k in restarting.tolist():  # NEXT_STEP autoreset: the generator continues
             core.reset_robot(k, core.scenarios[k], None, None)
         moving = ~self._pending
-        out = core.outputs()
+        core.outputs()
         for lo in range(0, self.num_envs, core.block):  # block by block (`Core.block`)
             hi = min(lo + core.block, self.num_envs)
             block = moving[lo:hi]
-            rows = core.everyone[lo:hi] if block.all() else lo + np.flatnonzero(block)
-            core.draw(rows, lo + np.flatnonzero(~block), lo)
-            if rows.size:
-                core.step(a[rows], rows, lo)
-            core.observe(out, lo, hi)
-        obs, info, reward = out
+            rows = core.everyone[lo:hi]
+            if block.all():
+                core.draw(rows, _NONE, lo)
+            else:
+                core.draw(rows[block], rows[~block], lo)
+            core.tick(rows, block, a[lo:hi], lo)
+        obs, info, reward = core.views()
         rows = np.flatnonzero(moving)
         self._steps[rows] += 1
         terminated = info["collision"] | info["goal_reached"]
@@ -210,8 +213,6 @@ class CorridorVectorEnv(VectorEnv):
         return obs, reward, terminated, truncated, self._info(info)
 
     def _info(self, info: dict[str, Any]) -> dict[str, Any]:
-        for j, r in enumerate(self.core.readings):
-            info["scan" if j == 0 else f"scan_{j}"] = r
         everyone = np.ones(self.num_envs, dtype=bool)
         info.update({f"_{key}": everyone for key in list(info)})
         return info

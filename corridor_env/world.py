@@ -23,7 +23,7 @@ from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from corridor_env.geometry import Pose2D
-from corridor_env.raycast import SegmentGrid, cast_rays, to_point_direction
+from corridor_env.raycast import SegmentGrid, cast_rays
 from corridor_env.scenarios import Layout, Scenario
 
 __all__ = ["World"]
@@ -32,11 +32,16 @@ _BOX_CORNERS = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]])
 
 
 @njit(cache=True, error_model="numpy")
-def _walk(path, start, cum, total, walked, size, centers, segments):
-    """Mover m at distance walked[m] along its path (vertices path[start[m]:start[m+1]],
-    cumulative lengths cum, total length total[m]; it turns around at both ends): its
-    centre and the 4 edges of its axis-aligned square of side size[m]."""
+def _walk(path, start, cum, total, speed, dt, walked, size, people, segments, pd):
+    """Every mover m walks on by speed[m] * dt along its path (vertices
+    path[start[m]:start[m+1]], cumulative lengths cum, total length total[m]; it turns
+    around at both ends) from distance walked[m]: ``people[m]`` gets its centre before (0:2)
+    and after (2:4) the walk and its half side (4), ``segments`` the 4 edges of its
+    axis-aligned square of side size[m] and ``pd`` the same in point-direction form."""
     for m in range(walked.shape[0]):
+        people[m, 0] = people[m, 2]
+        people[m, 1] = people[m, 3]
+        walked[m] += speed[m] * dt
         length = total[m]
         turn = 2.0 * length
         s = walked[m] - turn * math.floor(walked[m] / turn)  # in [0, 2 length)
@@ -50,9 +55,10 @@ def _walk(path, start, cum, total, walked, size, centers, segments):
         f = (s - cum[i]) / seg if seg > 0.0 else 0.0
         x = path[i, 0] + f * (path[i + 1, 0] - path[i, 0])
         y = path[i, 1] + f * (path[i + 1, 1] - path[i, 1])
-        centers[m, 0] = x
-        centers[m, 1] = y
+        people[m, 2] = x
+        people[m, 3] = y
         h = 0.5 * size[m]
+        people[m, 4] = h
         cx = (x - h, x + h, x + h, x - h)
         cy = (y - h, y - h, y + h, y + h)
         for k in range(4):
@@ -61,6 +67,10 @@ def _walk(path, start, cum, total, walked, size, centers, segments):
             segments[r, 1] = cy[k]
             segments[r, 2] = cx[(k + 1) % 4]
             segments[r, 3] = cy[(k + 1) % 4]
+            pd[r, 0] = cx[k]
+            pd[r, 1] = cy[k]
+            pd[r, 2] = cx[(k + 1) % 4] - cx[k]
+            pd[r, 3] = cy[(k + 1) % 4] - cy[k]
 
 
 @functools.lru_cache(maxsize=64)
@@ -105,10 +115,11 @@ class World:
          self.mover_sizes) = _routes(tuple((tuple(map(tuple, m.path)), m.speed, m.size)
                                      for m in movers))
         self._walked = np.array([float(m.phase or 0.0) for m in movers], dtype=np.float64)
-        self._centers = np.zeros((k, 2))
+        self.people = np.zeros((k, 5))  # centres before and after the latest step, half side
+        self._centers = self.people[:, 2:4]
         self._moving = np.zeros((4 * k, 4))
         self.moving_pd = np.zeros((4 * k, 4))  # point-direction form for the ray cast
-        self._place()
+        self._walk(0.0)
         self.time = 0.0
         self._space: Any = None
 
@@ -132,11 +143,10 @@ class World:
         """Number of people walking in this world."""
         return int(self._walked.shape[0])
 
-    def _place(self) -> None:
+    def _walk(self, dt: float) -> None:
         if self.n_movers:
-            _walk(self._path, self._path_start, self._cum, self._total, self._walked,
-                  self.mover_sizes, self._centers, self._moving)
-            to_point_direction(self._moving, out=self.moving_pd)
+            _walk(self._path, self._path_start, self._cum, self._total, self._speed, dt,
+                  self._walked, self.mover_sizes, self.people, self._moving, self.moving_pd)
 
     def moving_segments(self) -> NDArray[np.float64]:
         """Current edges of the movers, (4 K, 4) [m]; read-only view."""
@@ -152,10 +162,9 @@ class World:
         return view
 
     def advance_movers(self, dt: float) -> None:
-        """Walk every mover on by ``speed * dt`` along its path; the sim time advances."""
-        if self.n_movers:
-            self._walked += self._speed * dt
-            self._place()
+        """Walk every mover on by ``speed * dt`` along its path; the sim time advances.
+        ``people`` then holds each one's centre before and after, and its half side."""
+        self._walk(dt)
         self.time += dt
 
     @property

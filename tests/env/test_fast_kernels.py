@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from corridor_env import scenarios
 from corridor_env.env import CorridorEnv
 from corridor_env.geometry import Pose2D
-from corridor_env.lms200_model import LMS200Config, SimulatedLMS200, _quantize
+from corridor_env.lms200_model import LMS200Config, SimulatedLMS200
 from corridor_env.raycast import (
     _cast_all,
     _sweep,
@@ -143,20 +143,23 @@ def test_quantizer_equals_the_sensor_formula():
     noise = rng.standard_normal(true.shape)
     noise[5] = -5.0
     bias[5] = 0.0
-    invalid = rng.random(true.shape) < 0.1
+    draws = rng.random(true.shape)
+    draws[5] = 0.5
+    invalid = draws < 0.1  # dazzled
     step, range_max, sigma = 0.01, 81.82, 0.005
-    r, obs = np.empty(true.shape), np.empty(true.shape, dtype=np.float32)
+    laser = SimulatedLMS200(LMS200Config(sigma=sigma, dazzle_probability=0.1))
     shape = (n_rows, n_beams)
-    _quantize(true.reshape(shape), np.tile(bias, (n_rows, 1)), noise.reshape(shape), 0, sigma, step,
-              range_max, invalid.reshape(shape), r.reshape(shape), obs.reshape(shape))
+    r, obs = laser.readings(true.reshape(shape), np.zeros(shape, np.int64), np.zeros((n_rows, 1)),
+                            None, noise.reshape(shape), draws.reshape(shape),
+                            np.tile(bias, (n_rows, 1)))
     v = np.floor((true + np.tile(bias, n_rows) + sigma * noise) / step + 0.5) * step
     v = np.where(v < 0.0, 0.0, v)
     expected = np.where(np.isfinite(true) & (v <= range_max), v, math.inf)
     expected = np.where(invalid, math.nan, expected)
-    np.testing.assert_array_equal(r, expected)
-    np.testing.assert_array_equal(obs, np.where(np.isfinite(expected), expected, range_max)
+    np.testing.assert_array_equal(r.ravel(), expected)
+    np.testing.assert_array_equal(obs.ravel(), np.where(np.isfinite(expected), expected, range_max)
                                   .astype(np.float32))
-    assert r[5] == 0.0 and not invalid[5]
+    assert r.ravel()[5] == 0.0 and not invalid[5]
 
 
 FIXED = """
