@@ -99,6 +99,7 @@ class Core:
         self._sim = [(j, las) for j, las in enumerate(lasers) if isinstance(las, SimulatedLMS200)]
         self._others = [(j, las) for j, las in enumerate(lasers)
                         if not isinstance(las, SimulatedLMS200)]
+        self._sim_ids = {j for j, _ in self._sim}
         # the output buffers' layout: every laser's readings (float64) and observation
         # (float32), n rows each, then the state
         beams = [las.geometry.n_beams for las in lasers]
@@ -111,7 +112,7 @@ class Core:
         # the simulated lasers as rows of numbers and beam tables; their random numbers
         self.lasers_table = np.zeros((len(self._sim), t.N_LASER))
         b_max = max([las.n_beams for _, las in self._sim], default=1)
-        self.tables = np.zeros((len(self._sim), b_max, 4))
+        self.tables = np.zeros((len(self._sim), 4, b_max))
         normal_at, uniform_at, bias_at = self._slip, 0, 0
         for row, (j, las) in enumerate(self._sim):
             m = las.mount
@@ -121,7 +122,7 @@ class Core:
                 self.scan_at[j], m.x, m.y, m.theta, las.config.motion_distortion, a0, inv_inc,
                 las.cast_range)
             self.lasers_table[row, t.L_MODEL:] = las.model
-            self.tables[row, :las.n_beams] = las.table
+            self.tables[row, :, :las.n_beams] = las.table.T
             normal_at += las.n_normals
             uniform_at += las.n_uniforms
             bias_at += las.n_beams
@@ -266,6 +267,12 @@ class Core:
         their edges, and each robot's range in them (`ranges`)."""
         if not self._people:
             return _NO_PEOPLE, _NO_MOVING
+        if rows.shape[0] == 1:  # one robot (CorridorEnv): its world's own arrays
+            world = self.worlds[int(rows[0])]
+            m = world.n_movers
+            row = self.ranges[int(rows[0])]
+            row[0], row[1], row[2], row[3] = 0, m, 0, 4 * m
+            return world.people, world.moving_pd
         worlds = [self.worlds[k] for k in rows.tolist()]
         counts = np.array([w.n_movers for w in worlds], dtype=np.int64)
         hi = np.cumsum(counts)
@@ -273,8 +280,6 @@ class Core:
         self.ranges[rows, 1] = hi
         self.ranges[rows, 2] = 4 * (hi - counts)
         self.ranges[rows, 3] = 4 * hi
-        if len(worlds) == 1:
-            return worlds[0].people, worlds[0].moving_pd
         if not hi[-1]:
             return _NO_PEOPLE, _NO_MOVING
         return (np.concatenate([w.people for w in worlds]),
@@ -290,9 +295,10 @@ class Core:
     def scan(self, j: int, k: int) -> Scan:
         """Laser ``j``'s latest scan of robot ``k`` as a REP-117 `Scan`."""
         las = self.lasers[j]
-        if isinstance(las, SimulatedLMS200):
-            at = self.scan_at[j] + k * las.n_beams
-            return las.scan(self.out[0][at:at + las.n_beams], float(self.body[k, t.TIME]))
+        if j in self._sim_ids:
+            b = las.geometry.n_beams
+            at = self.scan_at[j] + k * b
+            return las.scan(self.out[0][at:at + b], self.body[k, t.TIME].item())
         return self._other_scans[(j, k)]
 
     def views(self) -> tuple[dict[str, NDArray[Any]], dict[str, NDArray[Any]], NDArray[np.float64]]:

@@ -189,6 +189,7 @@ class CorridorEnv(gymnasium.Env):
         self._obs_slices = [
             ("scan" if j == 0 else f"scan_{j}", a, las.geometry.n_beams)
             for j, (las, a) in enumerate(zip(self.lasers, self.core.scan_at, strict=True))]
+        self._laser_ids = range(len(self.lasers))
         self._obs_slices += [("odometry", int(at[AT_ODOM_OBS]), 3),
                              ("goal", int(at[AT_GOAL_OBS]), 2)]
         self._renderer = None
@@ -248,7 +249,7 @@ class CorridorEnv(gymnasium.Env):
         out64, out32, outb = core.out
         at = core.at
         obs = {key: out32[a:a + b] for key, a, b in self._obs_slices}
-        scans = tuple(core.scan(j, 0) for j in range(len(self.lasers)))
+        scans = tuple([core.scan(j, 0) for j in self._laser_ids])
         pose = out64[at[AT_POSE]:at[AT_POSE] + 6].tolist()  # the pose, then the odometry pose
         return obs, {
             "pose": Pose2D.checked(pose[0], pose[1], pose[2]),

@@ -234,7 +234,7 @@ SIGMA, STEP, RANGE_MAX, MIXED_P, MIXED_EDGE, WEAK_P, GRAZING_P, COS_GRAZING, DAZ
 
 @njit(cache=True, error_model="numpy", inline="always")
 def model_scan(ranges, directions, heading, angles, normals, uniforms, bias, p, out_r, out_obs,
-               scratch):
+               scratch, invalid):
     """One scan's readings from its exact distances ``ranges`` (B,) (modified: mixed pixels):
     REP-117 ranges into ``out_r`` and the bounded observation into ``out_obs``.
 
@@ -242,7 +242,7 @@ def model_scan(ranges, directions, heading, angles, normals, uniforms, bias, p, 
     only), ``heading`` (1,) or (B,) the sensor heading(s) [rad], ``angles`` the beam angles,
     ``normals`` (B,) (read when sigma > 0) and ``uniforms`` (`n_uniforms`,) the scan's
     random numbers, ``bias`` (B,) the systematic offsets [m], ``p`` the model's numbers
-    (`SimulatedLMS200.model`), ``scratch`` (B,) work space. Mixed pixels: where neighbours
+    (`SimulatedLMS200.model`), ``scratch`` (B,) and ``invalid`` (B,) bool work space. Mixed pixels: where neighbours
     straddle a depth jump of more than the edge, the far beam, when its draw is below the
     probability, reads ``near + w (far - near)`` (pairs judged on the exact distances;
     a beam that is the far one of both its pairs takes the mix of the pair on its right)."""
@@ -259,31 +259,37 @@ def model_scan(ranges, directions, heading, angles, normals, uniforms, bias, p, 
                             and (c >= a) == (side == 0)):
                         ranges[b + 1 - side] = near + uniforms[n - 1 + b] * (far - near)
         u = 2 * (n - 1)
-    weak = p[WEAK_P] > 0.0 or p[GRAZING_P] > 0.0
+    sigma, step, range_max, dazzle = p[SIGMA], p[STEP], p[RANGE_MAX], p[DAZZLE_P]
+    weak_p, grazing_p = p[WEAK_P], p[GRAZING_P]
+    weak = weak_p > 0.0 or grazing_p > 0.0
     dazzle_at = u + n if weak else u
-    sigma = p[SIGMA]
-    for b in range(n):
-        t = ranges[b]
-        bad = False
-        if weak:  # |sin| of the beam-to-surface angle = cos of the incidence angle
+    invalid[:n] = False
+    if weak:  # |sin| of the beam-to-surface angle = cos of the incidence angle
+        for b in range(n):
             a = angles[b] + heading[b if heading.shape[0] > 1 else 0]
             cos_inc = abs(math.cos(a) * directions[b, 1] - math.sin(a) * directions[b, 0])
-            chance = p[GRAZING_P] if cos_inc < p[COS_GRAZING] else p[WEAK_P]
-            bad = uniforms[u + b] < chance and math.isfinite(t)  # weak echo (1FFBh)
-        if p[DAZZLE_P] > 0.0:
-            bad = bad or uniforms[dazzle_at + b] < p[DAZZLE_P]  # dazzle (1FFEh)
+            chance = grazing_p if cos_inc < p[COS_GRAZING] else weak_p
+            invalid[b] = uniforms[u + b] < chance and math.isfinite(ranges[b])  # 1FFBh
+    if dazzle > 0.0:
+        for b in range(n):
+            invalid[b] = invalid[b] or uniforms[dazzle_at + b] < dazzle  # dazzle (1FFEh)
+    # the quantizer alone in its loop, without branches: it vectorizes (profiled: 4.5x)
+    for b in range(n):
+        t = ranges[b]
         e = sigma * normals[b] if sigma > 0.0 else 0.0
-        v = math.floor((t + bias[b] + e) / p[STEP] + 0.5) * p[STEP]
+        v = math.floor((t + bias[b] + e) / step + 0.5) * step
         v = 0.0 if v < 0.0 else v
-        ok = math.isfinite(t) and v <= p[RANGE_MAX] and not bad
+        bad = invalid[b]
+        ok = math.isfinite(t) and v <= range_max and not bad
         out_r[b] = math.nan if bad else (v if ok else math.inf)
-        out_obs[b] = v if ok else p[RANGE_MAX]
+        out_obs[b] = v if ok else range_max
 
 
 @njit(cache=True, error_model="numpy")
 def _model(ranges, directions, heading, angles, normals, at, uniforms, bias, p, out_r, out_obs):
     """`model_scan` for each scan g (rows of the arrays; ``normals[g, at:]``)."""
     scratch = np.empty(ranges.shape[1])
+    invalid = np.empty(ranges.shape[1], dtype=np.bool_)
     for g in range(ranges.shape[0]):
         model_scan(ranges[g], directions[g], heading[g], angles, normals[g, at:], uniforms[g],
-                   bias[g], p, out_r[g], out_obs[g], scratch)
+                   bias[g], p, out_r[g], out_obs[g], scratch, invalid)

@@ -134,7 +134,7 @@ def _walk(ox, oy, dx, dy, best, best_i, x0, y0, cell, nx, ny, cell_start, cell_i
     return best, best_i
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy")
 def scan_grid(px, py, pc, ps, g, per_beam, beam_c, beam_s, a0, inv_inc, max_range, n_static,
               x0, y0, cell, nx, ny, cell_start, cell_items, cell_segs, moving, lo, hi,
               out_range, out_index):
@@ -240,7 +240,7 @@ def _sweep_segment(ox, oy, theta, ax, ay, ex, ey, dxs, dys, a0, inv_inc, best, b
                 best_i[b] = seg_id
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy")
 def scan_sweep(ox, oy, c, s, beam_c, beam_s, a0, inv_inc, max_range, segs, moving, lo, hi,
                best, best_i):
     """One scan from (ox, oy) with heading cos ``c``, sin ``s`` into ``best``/``best_i``

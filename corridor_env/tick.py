@@ -75,10 +75,11 @@ def tick(rows, moves, actions, lo, body, params, normals, uniforms, lasers, tabl
     x0, y0, cell = grid[0], grid[1], grid[2]
     nx, ny, n_static = int(grid[3]), int(grid[4]), int(grid[5])
     scratch = np.empty((people.shape[0], 2))
-    b_max = tables.shape[1]
+    b_max = tables.shape[2]
     r_scan = np.empty(b_max)
     i_scan = np.empty(b_max, dtype=np.int64)
     work = np.empty(b_max)
+    invalid = np.empty(b_max, dtype=np.bool_)
     dirs = np.zeros((b_max, 2))
     px = np.empty(b_max)
     py = np.empty(b_max)
@@ -144,10 +145,10 @@ def tick(rows, moves, actions, lo, body, params, normals, uniforms, lasers, tabl
             for b in range(n_t):
                 px[b], py[b], pc[b], ps[b], heading[b] = sensor_pose(
                     out64[p], out64[p + 1], theta, body[r, VEL], body[r, VEL + 1],
-                    body[r, VEL + 2], tables[la, b, 3], per_beam, lp[L_MX], lp[L_MY], lp[L_MT])
+                    body[r, VEL + 2], tables[la, 3, b], per_beam, lp[L_MX], lp[L_MY], lp[L_MT])
             m_lo, m_hi = ranges[r, 2], ranges[r, 3]
-            beam_c = tables[la, :nb, 0]
-            beam_s = tables[la, :nb, 1]
+            beam_c = tables[la, 0, :nb]
+            beam_s = tables[la, 1, :nb]
             best = r_scan[:nb]
             best_i = i_scan[:nb]
             if (lp[L_INV_INC] > 0.0 and not per_beam
@@ -175,8 +176,8 @@ def tick(rows, moves, actions, lo, body, params, normals, uniforms, lasers, tabl
             o64 = int(lp[L_OUT64]) + r * nb
             o32 = int(lp[L_OUT32]) + r * nb
             bz = int(lp[L_BIAS_AT])
-            model_scan(best, dirs[:nb], heading[:n_t], tables[la, :nb, 2],
+            model_scan(best, dirs[:nb], heading[:n_t], tables[la, 2, :nb],
                        normals[r - lo, int(lp[L_NORMAL_AT]):],
                        uniforms[r - lo, ua:ua + int(lp[L_N_UNIFORMS])],
                        bias[r, bz:bz + nb], model, out64[o64:o64 + nb], out32[o32:o32 + nb],
-                       work[:nb])
+                       work[:nb], invalid)
