@@ -36,11 +36,12 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.special import chdtri
 
-from corridor_env.config import require_range
+from corridor_env.config import require_non_negative, require_range
 from corridor_env.geometry import Pose2D, wrap_angle
 from localizers.features.segment import LineSegment
 
-__all__ = ["FusionParams", "FusionResult", "NoiseScale", "fuse", "laser_covariance",
+__all__ = ["FusionParams", "FusionResult", "NoiseScale", "fuse", "keyframe_reached",
+           "laser_covariance",
            "line_information", "odometry_covariance", "propagate", "segment_rms",
            "UNSEEN_VARIANCE"]
 
@@ -71,7 +72,16 @@ class FusionParams:
     wall is flat to a few millimetres (the same 5 mm).
     ``gate_probability``: the chi-square test's confidence (0.99: a consistent laser
     estimate is rejected once in a hundred updates). ``noise_window``: the innovations
-    `NoiseScale` takes the laser's noise factors from (0: the stated covariance as it is)."""
+    `NoiseScale` takes the laser's noise factors from (0: the stated covariance as it is).
+    ``keyframe_distance`` [m], ``keyframe_angle`` [rad]: when fusing, the scan each update
+    is matched against stays the reference (a keyframe) until the fused motion since it
+    reaches either; the laser's motion since the keyframe is fused with the odometry's
+    since the keyframe and composed onto the keyframe's pose. A scan-to-scan increment's
+    laser error is new at every scan and adds up along the path; against a keyframe it is
+    one error per keyframe, so the laser's per-scan noise no longer accumulates between
+    keyframes. 0 (either): every scan is the next one's reference (the thesis: consecutive
+    scans), as it always is without fusion (the odometry's prior is what lets a match span
+    a keyframe's motion). A failed match makes the current scan the keyframe."""
 
     use_odometry: bool = True
     fuse: bool = True
@@ -81,6 +91,8 @@ class FusionParams:
     line_sigma: float = 0.01
     gate_probability: float = 0.99
     noise_window: int = 200
+    keyframe_distance: float = 0.3
+    keyframe_angle: float = 0.2
 
     def __post_init__(self) -> None:
         for name, size in (("odom_noise", 4), ("odom_floor", 2)):
@@ -100,6 +112,7 @@ class FusionParams:
                 raise ValueError(f"{type(self).__name__}.{name} must be > 0 m, got {value!r}")
         require_range(self, "gate_probability", 0.5, 1.0 - 1e-12)
         require_range(self, "noise_window", 0, 1_000_000)
+        require_non_negative(self, "keyframe_distance", "keyframe_angle")
 
 
 @dataclass(frozen=True)
@@ -234,6 +247,12 @@ def fuse(x_odom: NDArray[np.float64], cov_odom: NDArray[np.float64], x_laser: ND
     x[2] = float(wrap_angle(x[2]))
     cov = cov_odom - gain @ hp
     return FusionResult(x, 0.5 * (cov + cov.T), chi2, dof, True, samples)
+
+
+def keyframe_reached(motion: Pose2D, params: FusionParams) -> bool:
+    """Whether the fused ``motion`` since the keyframe makes the scan the next keyframe."""
+    return (math.hypot(motion.x, motion.y) >= params.keyframe_distance
+            or abs(motion.theta) >= params.keyframe_angle)
 
 
 def laser_covariance(info_laser: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -29,6 +29,7 @@ from localizers.fusion import (
     FusionParams,
     NoiseScale,
     fuse,
+    keyframe_reached,
     laser_covariance,
     line_information,
     odometry_covariance,
@@ -116,10 +117,19 @@ class LineMatchingLocalizer(ProfiledLocalizer):
 
     def _reset(self, scan: Scan, pose: Pose2D) -> None:
         self._rng = np.random.default_rng(self.params.seed)
-        self._points, self._beams = scan_points(scan)
-        self._segments = self._extract(self._points, self._beams)
-        self._covariance = np.zeros((3, 3))
         self._noise = NoiseScale(self.params.noise_window)
+        points, beams = scan_points(scan)
+        self._covariance = np.zeros((3, 3))  # the last estimate's
+        self._keyframe(points, beams, self._extract(points, beams), pose, self._covariance)
+
+    def _keyframe(self, points: NDArray[np.float64], beams: NDArray[np.intp],
+                  segments: tuple[LineSegment, ...], pose: Pose2D, cov: NDArray[np.float64]
+                  ) -> None:
+        """Make a scan (its points, beams, segments; the robot's pose and covariance at
+        it) the reference of the next updates."""
+        self._points, self._beams, self._segments = points, beams, segments
+        self._kf_pose, self._kf_cov = pose, cov
+        self._since, self._since_cov = Pose2D(), np.zeros((3, 3))  # odometry since it
 
     @abstractmethod
     def _extract(self, points: NDArray[np.float64], beams: NDArray[np.intp]
@@ -132,30 +142,41 @@ class LineMatchingLocalizer(ProfiledLocalizer):
         """The motion with ``q ~ R p + T`` (None: the solver found none) and
         method-specific figures for ``info``."""
 
-    def _carry(self, odom: Pose2D | None, reason: str, **extra: Any) -> Estimate:
+    def _carry(self, odom: Pose2D | None, points: NDArray[np.float64],
+               beams: NDArray[np.intp], segments: tuple[LineSegment, ...], reason: str,
+               **extra: Any) -> Estimate:
+        """The ``ok=False`` estimate: the last pose moved by ``odom``; the scan becomes the
+        keyframe."""
         cov = self._covariance
         if odom is not None:
             cov = propagate(self._pose, cov, odom, odometry_covariance(odom, self.params))
+        est = self.carry_forward(odom, reason, covariance=cov, features=segments, **extra)
+        self._keyframe(points, beams, segments, est.pose, cov)
         self._covariance = cov
-        return self.carry_forward(odom, reason, covariance=cov, **extra)
+        return est
 
     def _update(self, scan: Scan, odom: Pose2D | None) -> Estimate:
         params: LineMatchingParams = self.params
         odom = odom if params.use_odometry else None
         previous, prev_points, prev_beams = self._segments, self._points, self._beams
+        if odom is not None:  # the odometry since the keyframe, in the keyframe's robot frame
+            self._since_cov = propagate(self._since, self._since_cov, odom,
+                                        odometry_covariance(odom, params))
+            self._since = self._since.compose(odom)
         points, beams = scan_points(scan)
         segments = self._extract(points, beams)
-        self._segments, self._points, self._beams = segments, points, beams  # the next reference
         info: dict[str, Any] = {"n_features": len(segments)}
         mount = params.laser_mount
-        prior = sensor_motion(odom if odom is not None else Pose2D(), mount)
+        prior = sensor_motion(self._since, mount)
+
+        def carry(reason: str) -> Estimate:
+            return self._carry(odom, points, beams, segments, reason, info=info)
+
         if len(segments) < 2 or len(previous) < 2:
-            return self._carry(odom, f"too few line features ({len(previous)} before, "
-                               f"{len(segments)} now)", features=segments, info=info)
+            return carry(f"too few line features ({len(previous)} before, {len(segments)} now)")
         assoc = distance_angle(previous, segments, params.association, prior, self._rng)
         if assoc is None:
-            return self._carry(odom, "no distance & angle association", features=segments,
-                               info=info)
+            return carry("no distance & angle association")
         if params.pairs == "end_points":
             q, p = end_point_pairs(previous, segments, assoc)
         else:
@@ -163,35 +184,35 @@ class LineMatchingLocalizer(ProfiledLocalizer):
         delta, solve_info = self._solve(q, p, prior)
         info.update(solve_info, pairs=assoc.pairs, laser_delta=delta)  # sensor motion
         if delta is None:
-            return self._carry(odom, "the transform fit found too few inliers",
-                               features=segments, info=info)
+            return carry("the transform fit found too few inliers")
         if math.hypot(delta.x - prior.x, delta.y - prior.y) > params.max_jump:
-            return self._carry(odom, f"estimated motion {delta} is more than max_jump="
-                               f"{params.max_jump} m from the prior {prior}",
-                               features=segments, info=info)
+            return carry(f"estimated motion {delta} is more than max_jump={params.max_jump} m "
+                         f"from the prior {prior}")
         rms = [(segment_rms(prev_points, prev_beams, previous[i]),
                 segment_rms(points, beams, segments[j])) for i, j in assoc.pairs]
         laser_info = line_information(previous, segments, assoc.pairs, delta, rms, params)
         unobservable = () if assoc.crossing else (
             unobservable_axis(segments[assoc.pairs[0][1]].transformed(Pose2D(0, 0, mount.theta))),)
-        if odom is not None and params.fuse:
-            fused = fuse(prior.as_array(), odometry_covariance(prior, params), delta.as_array(),
-                         laser_info, params.gate_probability, self._noise.factors)
+        fusing = odom is not None and params.fuse
+        if fusing:
+            fused = fuse(prior.as_array(), self._since_cov, delta.as_array(), laser_info,
+                         params.gate_probability, self._noise.factors)
             self._noise.add(fused.samples)
             info.update(chi2=fused.chi2, dof=fused.dof, noise_factors=tuple(self._noise.factors))
             if not fused.accepted:
-                return self._carry(odom, f"laser estimate inconsistent with odometry (chi2 "
-                                   f"{fused.chi2:.1f} on {fused.dof} dof)", features=segments,
-                                   info=info)
+                return carry(f"laser estimate inconsistent with odometry (chi2 {fused.chi2:.1f} "
+                             f"on {fused.dof} dof)")
             delta, delta_cov = Pose2D.from_array(fused.x), fused.covariance
         elif odom is not None:  # the odometry fills the directions the laser does not fix
-            delta_cov = np.linalg.inv(laser_info
-                                      + np.linalg.inv(odometry_covariance(prior, params)))
+            delta_cov = np.linalg.inv(laser_info + np.linalg.inv(self._since_cov))
         else:
             delta_cov = laser_covariance(laser_info)
-        info["delta"] = delta
+        info["delta"] = delta  # the sensor's motion since the keyframe
         motion = robot_motion(delta, mount)
-        self._covariance = propagate(self._pose, self._covariance, motion, delta_cov)
-        pose = self._pose.compose(motion)
+        cov = propagate(self._kf_pose, self._kf_cov, motion, delta_cov)
+        pose = self._kf_pose.compose(motion)
+        self._covariance = cov
+        if not fusing or keyframe_reached(motion, params):
+            self._keyframe(points, beams, segments, pose, cov)
         return Estimate(pose=pose, features=segments, unobservable=unobservable, info=info,
-                        covariance=self._covariance)
+                        covariance=cov)

@@ -62,6 +62,7 @@ from localizers.fusion import (
     FusionParams,
     NoiseScale,
     fuse,
+    keyframe_reached,
     odometry_covariance,
     propagate,
 )
@@ -293,7 +294,7 @@ class WallDistanceLocalizer(ProfiledLocalizer):
         self._covariance = np.zeros((3, 3))
         self._noise = NoiseScale(self.params.noise_window)
         walls = self.find_walls(scan, self._sensor.theta)
-        self._walls = walls
+        self._keyframe(walls)
         here = (self._sensor.x, self._sensor.y)
         # the map coordinate of each wall seen, with its count of inconsistent scans
         self._anchors = {key: [here[key % 2] + (1.0 if key < 2 else -1.0) * d, 0]
@@ -516,22 +517,31 @@ class WallDistanceLocalizer(ProfiledLocalizer):
         z[2], var[2] = theta, 1.0 / info
         return z, var
 
-    def _fused_update(self, previous: dict[str, Wall], walls: dict[str, Wall], motion: Pose2D,
-                      odom: Pose2D, info: dict[str, object]) -> Estimate:
-        """The fused profile: the change of each wall seen in both scans (its distance along
-        its normal and its direction, thesis 5.4 between consecutive scans) measures the
-        sensor's motion, which is fused with the odometry increment by their covariances
-        (`localizers.fusion.fuse`); no axis assumption is needed for an increment."""
+    def _keyframe(self, walls: dict[str, Wall]) -> None:
+        """Make the walls just found, at the current sensor pose and covariance, the
+        reference of the next fused updates (`FusionParams.keyframe_distance`)."""
+        self._kf_walls, self._kf_sensor, self._kf_cov = walls, self._sensor, self._covariance
+        self._since, self._since_cov = Pose2D(), np.zeros((3, 3))  # odometry since it
+
+    def _fused_update(self, walls: dict[str, Wall], motion: Pose2D, odom: Pose2D,
+                      info: dict[str, object]) -> Estimate:
+        """The fused profile: the change of each wall seen in the keyframe and in this scan
+        (its distance along its normal and its direction, thesis 5.4) measures the sensor's
+        motion since the keyframe, which is fused with the odometry's by their covariances
+        (`localizers.fusion.fuse`); no axis assumption is needed for a relative motion."""
         p: WallDistanceParams = self.params
+        self._since_cov = propagate(self._since, self._since_cov, motion,
+                                    odometry_covariance(motion, p))
+        self._since = self._since.compose(motion)
         features = tuple(walls.values())
+        previous = self._kf_walls
         pairs = [(previous[c], w) for c, w in walls.items() if c in previous
                  and abs(_wrap_half(previous[c].angle - w.angle)) < p.slope_range]
-        odom_cov = odometry_covariance(motion, p)
-        x_odom = motion.as_array()
+        x_odom = self._since.as_array()
         unobservable: tuple[str, ...] = ()
         if pairs:
             x_laser, laser_info = _wall_increment(pairs, x_odom, p)
-            fused = fuse(x_odom, odom_cov, x_laser, laser_info, p.gate_probability,
+            fused = fuse(x_odom, self._since_cov, x_laser, laser_info, p.gate_probability,
                          self._noise.factors)
             self._noise.add(fused.samples)
             info.update(chi2=fused.chi2, dof=fused.dof, noise_factors=tuple(self._noise.factors))
@@ -539,17 +549,21 @@ class WallDistanceLocalizer(ProfiledLocalizer):
             unobservable = (() if "opposite" in categories and len(categories) > 1 else
                             ("y",) if categories == {"opposite"} else ("x",))
         if not pairs or not fused.accepted:
-            reason = ("no wall seen in both scans" if not pairs else
+            reason = ("no wall seen in the keyframe and this scan" if not pairs else
                       f"wall changes inconsistent with odometry (chi2 {fused.chi2:.1f} on "
                       f"{fused.dof} dof)")
-            self._covariance = propagate(self._sensor, self._covariance, motion, odom_cov)
+            self._covariance = propagate(self._sensor, self._covariance, motion,
+                                         odometry_covariance(motion, p))
             self._sensor = self._sensor.compose(motion)
+            self._keyframe(walls)
             return self.carry_forward(odom, reason, features=features, info=info,
                                       covariance=self._covariance)
         delta = Pose2D.from_array(fused.x)
-        self._covariance = propagate(self._sensor, self._covariance, delta, fused.covariance)
-        self._sensor = self._sensor.compose(delta)
-        info["delta"] = delta
+        self._covariance = propagate(self._kf_sensor, self._kf_cov, delta, fused.covariance)
+        self._sensor = self._kf_sensor.compose(delta)
+        if keyframe_reached(delta, p):
+            self._keyframe(walls)
+        info["delta"] = delta  # the sensor's motion since the keyframe
         return Estimate(pose=self._sensor.compose(p.laser_mount.inverse()), features=features,
                         unobservable=unobservable, info=info, covariance=self._covariance)
 
@@ -562,9 +576,8 @@ class WallDistanceLocalizer(ProfiledLocalizer):
         walls = self.find_walls(scan, predicted.theta)
         features = tuple(walls.values())
         info: dict[str, object] = {"walls": {c: w.distance for c, w in walls.items()}}
-        previous, self._walls = self._walls, walls
         if odom is not None and p.fuse:
-            return self._fused_update(previous, walls, motion, odom, info)
+            return self._fused_update(walls, motion, odom, info)
         if odom is not None:
             self._covariance = propagate(self._sensor, self._covariance, motion,
                                          odometry_covariance(motion, p))
