@@ -27,7 +27,6 @@ weighed, and gated, by what it shows; a wrong match does not move a median.
 from __future__ import annotations
 
 import math
-from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -142,24 +141,32 @@ class NoiseScale:
 
     window: int
     factors: NDArray[np.float64] = field(default_factory=lambda: np.ones(2))
-    _recent: tuple[deque[float], deque[float]] = field(init=False)
+    _recent: NDArray[np.float64] = field(init=False)  # ring buffers, one row per kind
+    _count: list[int] = field(init=False)
 
     MIN_SAMPLES = 20
     CHI2_1_MEDIAN = 0.454936
 
     def __post_init__(self) -> None:
-        self._recent = (deque(maxlen=max(self.window, 1)), deque(maxlen=max(self.window, 1)))
+        self._recent = np.zeros((2, max(self.window, 1)))
+        self._count = [0, 0]
 
     def add(self, samples: Sequence[tuple[int, float]]) -> None:
         """Take a fusion's ``samples`` into the factors."""
         if self.window == 0 or not samples:
             return
+        touched = set()
         for kind, ratio in samples:
-            self._recent[kind].append(ratio)
-        for kind in {k for k, _ in samples}:
-            recent = self._recent[kind]
-            if len(recent) >= self.MIN_SAMPLES:
-                self.factors[kind] = max(1.0, float(np.median(recent)) / self.CHI2_1_MEDIAN)
+            self._recent[kind, self._count[kind] % self.window] = ratio
+            self._count[kind] += 1
+            touched.add(kind)
+        for kind in touched:
+            n = min(self._count[kind], self.window)
+            if n >= self.MIN_SAMPLES:
+                half = n // 2  # the median, by partial sort (np.median's full sort costs more)
+                part = np.partition(self._recent[kind, :n], (half - 1, half) if n % 2 == 0 else half)
+                median = float(part[half]) if n % 2 else 0.5 * float(part[half - 1] + part[half])
+                self.factors[kind] = max(1.0, median / self.CHI2_1_MEDIAN)
 
 
 def odometry_covariance(increment: Pose2D, params: FusionParams) -> NDArray[np.float64]:

@@ -1,12 +1,13 @@
 """The pipeline shared by the line-feature localizers (thesis methods 1 and 2).
 
-Each update extracts line segments from the scan, associates them with the previous
+Each update extracts line segments from the scan, associates them with the reference
 scan's segments by distance & angle (thesis 3.6), turns the association into matched
 point pairs, solves for the motion between the scans (closed form for method 1, the
-genetic algorithm for method 2), fuses it with the odometry increment by their
-covariances (the ``"fused"`` profile, `localizers.fusion`) and composes it onto the pose
-(eq. 3.3-3.8). The current scan's segments always become the reference for the next
-update.
+genetic algorithm for method 2), fuses it with the odometry's motion over the same span
+by their covariances (the ``"fused"`` profile, `localizers.fusion`) and composes it onto
+the reference's pose (eq. 3.3-3.8). The reference is the previous scan (the thesis), or,
+when fusing, a keyframe kept until the robot has moved ``keyframe_distance`` or turned
+``keyframe_angle`` from it (`localizers.fusion.FusionParams`).
 """
 
 from __future__ import annotations

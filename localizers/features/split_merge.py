@@ -20,7 +20,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from localizers.features.segment import LineSegment, fitted_segment
+from localizers.features.segment import LineSegment
 
 __all__ = ["split_vertices", "split_merge_vertices", "split_and_merge"]
 
@@ -59,6 +59,85 @@ def _split(x: NDArray[np.float64], y: NDArray[np.float64], threshold: float) -> 
         count += 1
         first = end
     return out[:count]
+
+
+# Hand-written kernel: a total least squares fit per segment, ~7 segments per scan, was
+# ~50 us of numpy calls each; in one compiled loop the whole scan's fits cost a few us.
+@numba.njit(cache=True)
+def _fitted_ends(x: NDArray[np.float64], y: NDArray[np.float64], vertices: NDArray[np.intp],
+                 min_points: int) -> NDArray[np.float64]:
+    """Per consecutive vertex pair ``(i, j)`` with at least ``min_points`` points: the
+    ``fitted_segment`` of points ``i..j`` fitted to the points strictly between them
+    (all of ``i..j`` with fewer than 3), as rows ``(x0, y0, x1, y1, i, j)``."""
+    out = np.empty((max(vertices.size - 1, 0), 6))
+    count = 0
+    for v in range(vertices.size - 1):
+        i, j = vertices[v], vertices[v + 1]
+        if j - i + 1 < min_points:
+            continue
+        lo, hi = (i + 1, j) if j - i - 1 >= 3 else (i, j + 1)
+        n = hi - lo
+        cx, cy = 0.0, 0.0
+        for k in range(lo, hi):
+            cx += x[k]
+            cy += y[k]
+        cx /= n
+        cy /= n
+        sxx, syy, sxy = 0.0, 0.0, 0.0
+        for k in range(lo, hi):
+            dx, dy = x[k] - cx, y[k] - cy
+            sxx += dx * dx
+            syy += dy * dy
+            sxy += dx * dy
+        phi = 0.5 * math.atan2(2.0 * sxy, sxx - syy)
+        ux, uy = math.cos(phi), math.sin(phi)
+        if (x[j] - x[i]) * ux + (y[j] - y[i]) * uy < 0.0:
+            ux, uy = -ux, -uy
+        s_min, s_max = math.inf, -math.inf
+        for k in range(i, j + 1):
+            s = (x[k] - cx) * ux + (y[k] - cy) * uy
+            s_min = min(s_min, s)
+            s_max = max(s_max, s)
+        out[count, 0] = cx + s_min * ux
+        out[count, 1] = cy + s_min * uy
+        out[count, 2] = cx + s_max * ux
+        out[count, 3] = cy + s_max * uy
+        out[count, 4] = i
+        out[count, 5] = j
+        count += 1
+    return out[:count]
+
+
+@numba.njit(cache=True)
+def _segment_rows(x: NDArray[np.float64], y: NDArray[np.float64], threshold: float,
+                  break_distance: float, min_points: int, refit: bool) -> NDArray[np.float64]:
+    """`split_and_merge` in one compiled pass (a scan has ~16 runs; a numpy and numba call
+    per run cost ~15 us each): rows ``(x0, y0, x1, y1, i, j)`` of the segments."""
+    n = x.size
+    rows = np.empty((max(n - 1, 0), 6))
+    count = 0
+    start = 0
+    for stop in range(1, n + 1):
+        if stop < n and math.hypot(x[stop] - x[stop - 1], y[stop] - y[stop - 1]) <= break_distance:
+            continue
+        if stop - start >= 2:
+            xs, ys = x[start:stop].copy(), y[start:stop].copy()
+            split = _split(xs, ys, threshold)
+            vertices = split[_split(xs[split], ys[split], threshold)] + start
+            if refit:
+                found = _fitted_ends(x, y, vertices, min_points)
+                rows[count : count + found.shape[0]] = found
+                count += found.shape[0]
+            else:
+                for v in range(vertices.size - 1):
+                    i, j = vertices[v], vertices[v + 1]
+                    if j - i + 1 >= min_points:
+                        rows[count, 0], rows[count, 1] = x[i], y[i]
+                        rows[count, 2], rows[count, 3] = x[j], y[j]
+                        rows[count, 4], rows[count, 5] = i, j
+                        count += 1
+        start = stop
+    return rows[:count]
 
 
 def split_vertices(points: NDArray[np.float64], threshold: float) -> NDArray[np.intp]:
@@ -129,22 +208,19 @@ def split_and_merge(
     vertices). ``min_points``: drop segments that represent fewer points.
     """
     p = np.asarray(points, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 2:
+        raise ValueError(f"points must have shape (N, 2), got {p.shape}")
     idx = np.arange(len(p)) if beams is None else np.asarray(beams)
     if idx.shape != (len(p),):
         raise ValueError(f"beams must have shape ({len(p)},), got {idx.shape}")
     if min_points < 2:
         raise ValueError(f"min_points must be >= 2, got {min_points!r}")
-    segments = []
-    for vertices in split_merge_vertices(p, threshold, break_distance):
-        for i, j in zip(vertices[:-1], vertices[1:], strict=True):
-            if j - i + 1 < min_points:
-                continue
-            if refit:
-                inner = p[i + 1 : j] if j - i - 1 >= 3 else None
-                segments.append(fitted_segment(p[i : j + 1], int(idx[i]), int(idx[j]), inner))
-            else:
-                segments.append(
-                    LineSegment(p[i, 0], p[i, 1], p[j, 0], p[j, 1], int(j - i + 1),
-                                int(idx[i]), int(idx[j]))
-                )
-    return tuple(segments)
+    if not threshold > 0.0:
+        raise ValueError(f"split threshold must be > 0 m, got {threshold!r}")
+    if not break_distance > 0.0:
+        raise ValueError(f"break_distance must be > 0 m (inf: no breaks), got {break_distance!r}")
+    rows = _segment_rows(np.ascontiguousarray(p[:, 0]), np.ascontiguousarray(p[:, 1]),
+                         float(threshold), float(break_distance), int(min_points), bool(refit))
+    beam = idx.tolist()
+    return tuple(LineSegment(x0, y0, x1, y1, int(j - i + 1), beam[int(i)], beam[int(j)])
+                 for x0, y0, x1, y1, i, j in rows.tolist())

@@ -11,6 +11,7 @@ from localizer_scenes import cast, corridor
 from corridor_env.geometry import Pose2D
 from localizers.features import (
     RansacParams,
+    fitted_segment,
     ransac_lines,
     scan_points,
     segments_array,
@@ -174,3 +175,19 @@ def test_ransac_density_criterion_rejects_sparse_lines():
     assert ransac_lines(sparse, rng, RansacParams(min_density=2.0, outlier_radius=2.0)) == ()
     assert len(ransac_lines(sparse, rng, RansacParams(min_density=0.5, outlier_radius=2.0,
                                                        max_gap=math.inf))) == 1
+
+
+def test_refit_segments_are_the_total_least_squares_fits_of_their_points():
+    pts, beams = scan_points(cast(corridor(doors=((3.0, "left"),)), Pose2D(1.0, 0.2, 0.3),
+                                  noise=0.01, rng=np.random.default_rng(2)))
+    segs = split_and_merge(pts, 0.1, beams=beams, break_distance=0.5, refit=True, min_points=5)
+    vertices = np.concatenate(split_merge_vertices(pts, 0.1, 0.5))
+    assert len(segs) >= 4
+    for seg in segs:
+        i, j = np.searchsorted(beams, seg.first), np.searchsorted(beams, seg.last)
+        assert i in vertices and j in vertices and seg.n_points == j - i + 1
+        inner = pts[i + 1 : j] if j - i - 1 >= 3 else None
+        expected = fitted_segment(pts[i : j + 1], seg.first, seg.last, inner)
+        np.testing.assert_allclose([seg.x0, seg.y0, seg.x1, seg.y1],
+                                   [expected.x0, expected.y0, expected.x1, expected.y1],
+                                   atol=1e-12)

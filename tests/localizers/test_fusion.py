@@ -4,7 +4,9 @@ import math
 
 import numpy as np
 import pytest
+from localizer_scenes import cast, corridor
 
+import localizers
 from corridor_env.geometry import Pose2D
 from localizers.fusion import FusionParams, NoiseScale, fuse, odometry_covariance, propagate
 
@@ -98,3 +100,21 @@ def test_a_fast_turn_the_laser_sees_much_shorter_is_rejected():
     result = fuse(odom.as_array(), odometry_covariance(odom, FusionParams()),
                   np.array([0.18, 0.02, math.radians(11.3)]), info, 0.99)
     assert not result.accepted
+
+
+@pytest.mark.parametrize("name", ["split_merge", "ransac_ga", "wall_distance"])
+def test_against_a_keyframe_the_laser_noise_does_not_add_up(name):
+    """A robot standing still, 3 cm range noise, an odometry model wide enough that the
+    laser leads: matched scan to scan the laser's errors add up over 200 updates; against
+    a keyframe (the robot never moves 0.3 m from it) they do not."""
+    walls = corridor(length=8.0, width=3.0, doors=((3.0, "left"), (5.0, "right")))
+    here = Pose2D(2.0, 0.0, 0.0)
+    final = {}
+    for keyframe in (0.0, 0.3):
+        rng = np.random.default_rng(0)
+        loc = localizers.make(name, keyframe_distance=keyframe, odom_floor=(0.05, 0.05))
+        loc.reset(cast(walls, here, noise=0.03, rng=rng), here)
+        for _ in range(200):
+            est = loc.update(cast(walls, here, noise=0.03, rng=rng), Pose2D())
+        final[keyframe] = est.pose.distance_to(here) + abs(est.pose.theta)
+    assert final[0.3] < 0.5 * final[0.0]
