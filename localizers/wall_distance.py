@@ -238,6 +238,39 @@ def _nested_search(x: NDArray[np.float64], y: NDArray[np.float64], phi: NDArray[
     return counts, extent
 
 
+# Hand-written kernel: the histogram search bins ~40 slopes x ~180 points twice per scan;
+# as a dozen numpy passes over (40, 180) arrays it was ~250 us, compiled it is a few us.
+@numba.njit(cache=True)
+def _offset_histogram(x: NDArray[np.float64], y: NDArray[np.float64],
+                      sin_phi: NDArray[np.float64], cos_phi: NDArray[np.float64], k_step: float
+                      ) -> tuple[NDArray[np.int64], int, NDArray[np.int64]]:
+    """Each point's cell ``floor((-sin phi x + cos phi y) / k_step)`` per direction, the
+    lowest cell, and per side of the robot (row 0: offset > 0, row 1: < 0) the first
+    (direction, cell - lowest, count) with the most points, in row-major order."""
+    m, n = sin_phi.size, x.size
+    cell = np.empty((m, n), dtype=np.int64)
+    lo, hi = np.iinfo(np.int64).max, np.iinfo(np.int64).min
+    for a in range(m):
+        for j in range(n):
+            c = np.int64(math.floor((-sin_phi[a] * x[j] + cos_phi[a] * y[j]) / k_step))
+            cell[a, j] = c
+            lo, hi = min(lo, c), max(hi, c)
+    width = hi - lo + 1
+    counts = np.zeros((m, width), dtype=np.int64)
+    for a in range(m):
+        for j in range(n):
+            counts[a, cell[a, j] - lo] += 1
+    best = np.zeros((2, 3), dtype=np.int64)
+    best[:, 2] = -1
+    for a in range(m):
+        for c in range(width):
+            rho = (c + lo + 0.5) * k_step
+            side = 0 if rho > 0.0 else 1 if rho < 0.0 else -1
+            if side >= 0 and counts[a, c] > best[side, 2]:
+                best[side, 0], best[side, 1], best[side, 2] = a, c, counts[a, c]
+    return cell, lo, best
+
+
 THESIS_WALL_DISTANCE: dict[str, object] = {
     "use_odometry": False, "fuse": False,          # 2.1: laser only; direction from the
                                                     # previous laser estimate (5.2.1)
@@ -394,30 +427,24 @@ class WallDistanceLocalizer(ProfiledLocalizer):
                          ) -> dict[str, list[NDArray[np.float64]]]:
         """5.2.3: the line-generation search. For each slope in the range, the points that
         satisfy each k (within the k step, measured perpendicular to the line) are counted
-        at once by binning ``k_i = y_i - m x_i``; the best line of each category is kept,
-        its points cut into walls where more than ``max_beam_gap`` beams lie between two
-        consecutive ones (a line through points of several walls is not a wall)."""
+        at once by binning ``k_i = y_i - m x_i`` (`_offset_histogram`); the best line of
+        each category is kept, its points cut into walls where more than ``max_beam_gap``
+        beams lie between two consecutive ones (a line through points of several walls is
+        not a wall)."""
         p: WallDistanceParams = self.params
         angle_step, k_step = p.search_step
         offsets = np.arange(-p.search_range, p.search_range + 0.5 * angle_step, angle_step)
         out: dict[str, list[NDArray[np.float64]]] = {c: [] for c in CATEGORIES}
+        x, y = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
         for kind, expected in (("side", -psi), ("opposite", _HALF_PI - psi)):
             phi = expected + offsets  # candidate directions
-            normal_offset = -np.sin(phi)[:, None] * pts[:, 0] + np.cos(phi)[:, None] * pts[:, 1]
-            cell = np.floor(normal_offset / k_step).astype(np.int64)
-            base = cell.min()
-            width = int(cell.max() - base) + 1
-            flat = np.arange(len(phi))[:, None] * width + (cell - base)
-            counts = np.bincount(flat.ravel(), minlength=len(phi) * width).reshape(len(phi), width)
-            rho = (np.arange(width) + base + 0.5) * k_step  # each column's normal offset
-            # normal (-sin phi, cos phi): +y for side walls (rho > 0: left, REP-103), -x for
-            # opposite walls (rho < 0: in front)
-            sides = (("left", rho > 0.0), ("right", rho < 0.0)) if kind == "side" else (
-                ("opposite", rho < 0.0),)
-            for category, columns in sides:
-                masked = np.where(columns[None, :], counts, 0)
-                row, col = np.unravel_index(int(np.argmax(masked)), masked.shape)
-                if masked[row, col] < p.min_wall_points:
+            cell, base, best = _offset_histogram(x, y, np.sin(phi), np.cos(phi), k_step)
+            # normal (-sin phi, cos phi): +y for side walls (offset > 0: left, REP-103), -x
+            # for opposite walls (offset < 0: in front)
+            sides = (("left", 0), ("right", 1)) if kind == "side" else (("opposite", 1),)
+            for category, side in sides:
+                row, col, count = best[side].tolist()
+                if count < p.min_wall_points:
                     continue
                 on_line = cell[row] == col + base
                 members, member_beams = pts[on_line], beams[on_line]
