@@ -22,6 +22,16 @@ are not (a wall's beams move between scans, the scan is taken while the robot mo
 factor is the median of the recent innovations' implied variance ratio against the
 chi-square(1) median, and never below 1, so a laser that is noisier than it claims is
 weighed, and gated, by what it shows; a wrong match does not move a median.
+
+The localizers fuse the laser's motion since a keyframe with the odometry's since it
+(`FusionParams.keyframe_distance`), so the laser's per-scan noise is paid once per keyframe,
+not once per scan. There are no odometry-calibration states (wheel scale, heading-rate
+bias), though the odometry's errors are mostly such biases: on the Intel and ACES logs all
+three laser methods see 4-7 % less rotation than the odometry in turns, and a distance-scale
+state fitted online to the laser learned -4 % (Intel) to -22 % (ACES, through the corridors'
+along-wall degeneracy) where the logs' relations put the odometry's own scale within 2 %;
+calibrating the odometry to the laser imports the laser's bias (the short relations got
+worse for every method, Intel split_merge 2.34 -> 2.48 cm).
 """
 
 from __future__ import annotations
