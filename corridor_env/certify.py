@@ -81,13 +81,16 @@ def _components(region: BaseGeometry) -> list[BaseGeometry]:
     return [g for g in getattr(region, "geoms", [region]) if not g.is_empty]
 
 
-def _entry(region: BaseGeometry, pieces: list[BaseGeometry], corridor: BaseGeometry,
-           point: Point) -> set[int]:
-    """Indices of the ``pieces`` the robot at ``point`` reaches: the piece it stands in,
+def _entry(pieces: list[BaseGeometry], corridor: BaseGeometry, xy: tuple[float, float]
+           ) -> set[int]:
+    """Indices of the ``pieces`` the robot at ``xy`` reaches: the piece it stands in,
     or those whose nearest point it drives to straight within ``corridor``."""
-    inside = {k for k, g in enumerate(pieces) if g.covers(point)}
+    # a point is covered exactly when it intersects; the _xy form makes no Point (profiled:
+    # the Points and covers() were half of a reset's certification)
+    inside = {k for k, g in enumerate(pieces) if shapely.intersects_xy(g, xy[0], xy[1])}
     if inside:
         return inside
+    point = Point(xy)
     reach = set()
     for k, g in enumerate(pieces):
         _, near = shapely.ops.nearest_points(point, g)
@@ -96,9 +99,10 @@ def _entry(region: BaseGeometry, pieces: list[BaseGeometry], corridor: BaseGeome
     return reach
 
 
-def _connected(region: BaseGeometry, corridor: BaseGeometry, start: Point, goal: Point) -> bool:
+def _connected(region: BaseGeometry, corridor: BaseGeometry, start: tuple[float, float],
+               goal: tuple[float, float]) -> bool:
     pieces = _components(region)
-    return bool(_entry(region, pieces, corridor, start) & _entry(region, pieces, corridor, goal))
+    return bool(_entry(pieces, corridor, start) & _entry(pieces, corridor, goal))
 
 
 def _positions(mover: _Mover) -> np.ndarray:
@@ -127,11 +131,11 @@ def certify(free_space: BaseGeometry, start: tuple[float, float], goal: tuple[fl
                          f"{half_width}")
     region = eroded(free_space, turning_radius) if eroded_space is None else eroded_space
     corridor = straight_drive(free_space, half_width) if corridor_space is None else corridor_space
-    a, b = Point(start), Point(goal)
+    a, b = (float(start[0]), float(start[1])), (float(goal[0]), float(goal[1]))
     if not _connected(region, corridor, a, b):
         return Certificate(False, f"no path keeps {turning_radius:.3f} m (the robot's turning "
-                                  f"radius) from the walls between start ({a.x:.2f}, {a.y:.2f}) "
-                                  f"and goal ({b.x:.2f}, {b.y:.2f})")
+                                  f"radius) from the walls between start ({a[0]:.2f}, {a[1]:.2f}) "
+                                  f"and goal ({b[0]:.2f}, {b[1]:.2f})")
     for k, m in enumerate(movers):
         blocking = []
         for x, y in _positions(m):

@@ -51,6 +51,8 @@ START_TRIES = 100
 BLOCK = 64
 """Robots per block: `Core.draw` and `Core.tick` work on one block of robots
 ``lo:lo + BLOCK`` at a time, so its random numbers and scans stay in cache."""
+_ZERO_TO_GOAL = (0.0,) * (t.GOAL - t.VEL)  # a reset robot's velocity, clock, distance
+_ZERO_FROM_COLLIDED = (0.0,) * (t.N_BODY - t.COLLIDED)  # ... contact flag and odometry
 _NO_PEOPLE = np.zeros((0, 5))
 _NO_MOVING = np.zeros((0, 4))
 
@@ -184,15 +186,12 @@ class Core:
             self.bias[k, at:at + las.n_beams] = las.draw_bias(rng)
         self.streams[k] = stream_seed(rng)
         s = layout.start
-        g = Pose2D(layout.goal[0], layout.goal[1], 0.0).relative_to(s)
+        g = Pose2D.checked(float(layout.goal[0]), float(layout.goal[1]), 0.0).relative_to(s)
         b = POSITION_BOUND
-        row = self.body[k]
-        row[:] = 0.0
-        row[[t.X, t.Y, t.ANGLE, t.SCALE, t.SCALE + 1, t.TRACK, t.GOAL, t.GOAL + 1, t.GOAL_ODOM,
-             t.GOAL_ODOM + 1]] = (
-            s.x, s.y, s.theta, errors.left_scale, errors.right_scale,
-            self.robot_config.track_width * errors.track_scale, layout.goal[0], layout.goal[1],
-            min(max(g.x, -b), b), min(max(g.y, -b), b))
+        self.body[k] = (s.x, s.y, s.theta, 0.0, 0.0, errors.left_scale, errors.right_scale,
+                        self.robot_config.track_width * errors.track_scale, *_ZERO_TO_GOAL,
+                        layout.goal[0], layout.goal[1], min(max(g.x, -b), b),
+                        min(max(g.y, -b), b), *_ZERO_FROM_COLLIDED)
         self.start[k] = (s.x, s.y, s.theta)
         self.certified[k] = layout.certified
         self.redraws[k] = layout.redraws
@@ -307,15 +306,15 @@ class Core:
         out64, out32, outb = self.out
         n, at = self.n, self.at
         obs: dict[str, NDArray[Any]] = {}
-        info: dict[str, NDArray[Any]] = {}
+        scans: dict[str, NDArray[Any]] = {}
         for j, las in enumerate(self.lasers):
             b, a = las.geometry.n_beams, self.scan_at[j]
             key = "scan" if j == 0 else f"scan_{j}"
             obs[key] = out32[a:a + n * b].reshape(n, b)
-            info[key] = out64[a:a + n * b].reshape(n, b)
+            scans[key] = out64[a:a + n * b].reshape(n, b)
         obs["odometry"] = out32[at[t.AT_ODOM_OBS]:at[t.AT_ODOM_OBS] + 3 * n].reshape(n, 3)
         obs["goal"] = out32[at[t.AT_GOAL_OBS]:at[t.AT_GOAL_OBS] + 2 * n].reshape(n, 2)
-        info.update({
+        info = {
             "pose": out64[at[t.AT_POSE]:at[t.AT_POSE] + 3 * n].reshape(n, 3),
             "odom_pose": out64[at[t.AT_ODOM]:at[t.AT_ODOM] + 3 * n].reshape(n, 3),
             "start_pose": self.start.copy(),
@@ -325,7 +324,8 @@ class Core:
             "sim_time": out64[at[t.AT_TIME]:at[t.AT_TIME] + n],
             "certified": self.certified.copy(),
             "redraws": self.redraws.copy(),
-        })
+            **scans,
+        }
         return obs, info, out64[at[t.AT_REWARD]:at[t.AT_REWARD] + n]
 
     def pose(self, k: int) -> Pose2D:

@@ -212,8 +212,10 @@ class Scenario:
         certification reuses them (profiled: the buffers were most of a reset)."""
         cache = self.__dict__.setdefault("_static_cache", {})
         if (radius, half_width) not in cache:
-            cache[(radius, half_width)] = (certify.eroded(self.free_space, radius),
-                                           certify.straight_drive(self.free_space, half_width))
+            spaces = (certify.eroded(self.free_space, radius),
+                      certify.straight_drive(self.free_space, half_width))
+            shapely.prepare(spaces)  # every episode's checks query them
+            cache[(radius, half_width)] = spaces
         return cache[(radius, half_width)]
 
     def _draw(self, rng: np.random.Generator | None, start: Pose2D | None,
@@ -223,8 +225,10 @@ class Scenario:
         start = self.draw_start(rng) if start is None else start
         goal = self.draw_goal(rng) if goal is None else _point(goal, "goal")
         free = self.free_space
-        for what, (x, y) in (("start", (start.x, start.y)), ("goal", goal)):
-            if not shapely.contains_xy(free, x, y):  # as contains(Point), without the Point
+        inside = shapely.contains_xy(free, (start.x, goal[0]), (start.y, goal[1]))  # no Points
+        for what, (x, y), ok in (("start", (start.x, start.y), inside[0]),
+                                 ("goal", goal, inside[1])):
+            if not ok:
                 raise ValueError(f"scenario {self.name!r}: {what} ({x:.3f}, {y:.3f}) is not in free space")
         obstacles: list[Polygon] = []
         if rng is not None and self.random_obstacles is not None:

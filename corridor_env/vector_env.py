@@ -110,6 +110,7 @@ class CorridorVectorEnv(VectorEnv):
                          self.reward_config, self.dt)
         self._steps = np.zeros(num_envs, dtype=np.int64)
         self._pending = np.zeros(num_envs, dtype=bool)
+        self._mask_keys: tuple[str, ...] | None = None  # info's "_key" masks (same keys always)
         self._renderer = None
 
     @property
@@ -197,8 +198,7 @@ class CorridorVectorEnv(VectorEnv):
                 core.draw(rows[block], rows[~block], lo)
             core.tick(rows, block, a[lo:hi], lo)
         obs, info, reward = core.views()
-        rows = np.flatnonzero(moving)
-        self._steps[rows] += 1
+        self._steps += moving
         terminated = info["collision"] | info["goal_reached"]
         if self.max_episode_steps is not None:
             truncated = self._steps >= self.max_episode_steps
@@ -213,8 +213,9 @@ class CorridorVectorEnv(VectorEnv):
         return obs, reward, terminated, truncated, self._info(info)
 
     def _info(self, info: dict[str, Any]) -> dict[str, Any]:
-        everyone = np.ones(self.num_envs, dtype=bool)
-        info.update({f"_{key}": everyone for key in list(info)})
+        if self._mask_keys is None:
+            self._mask_keys = tuple(f"_{key}" for key in info)
+        info.update(dict.fromkeys(self._mask_keys, np.ones(self.num_envs, dtype=bool)))
         return info
 
     # -- rendering ----------------------------------------------------------------------
