@@ -37,7 +37,13 @@ import numpy as np
 from corridor_env.config import require_in, require_non_negative, require_positive, require_range
 from corridor_env.geometry import Pose2D, Scan
 from localizers.base import Estimate, Localizer
-from localizers.icp_core import build_grid, icp_solve, nearest_distances, scan_normals
+from localizers.icp_core import (
+    build_grid,
+    first_in_cell,
+    icp_solve,
+    nearest_distances,
+    scan_normals,
+)
 from localizers.mounting import as_mount, sensor_motion
 
 __all__ = ["ICPLocalizer", "ICPParams"]
@@ -67,8 +73,11 @@ class ICPParams:
     per radian turned. Acceptance: at least ``min_points`` valid points, a share of at
     least ``min_matched_fraction`` matched; a direction whose scan information
     (eigenvalue) is below ``min_information`` [1/m^2] is unobservable and taken from the
-    odometry prediction. ``laser_mount``: the scanner's pose on the robot (Pose2D or
-    (x [m], y [m], theta [rad])); scans are in its frame, estimates are robot poses.
+    odometry prediction. ``reference_spacing_m`` [m] (0: off) keeps one reference point
+    per cell of that size, the newest keyframe's, so that the neighbour search does not
+    pay for many overlapping keyframes' points on the same wall. ``laser_mount``: the
+    scanner's pose on the robot (Pose2D or (x [m], y [m], theta [rad])); scans are in its
+    frame, estimates are robot poses.
 
     The defaults (a submap of the last 5 keyframes, one every 0.2 m or 0.1 rad) are
     scan-to-submap matching. Plain scan-to-scan (``submap_scans=1``,
@@ -105,6 +114,7 @@ class ICPParams:
     min_points: int = 20
     min_matched_fraction: float = 0.3
     min_information: float = 1e3
+    reference_spacing_m: float = 0.0
     laser_mount: Pose2D = Pose2D()
 
     def __post_init__(self) -> None:
@@ -118,7 +128,7 @@ class ICPParams:
         require_positive(self, "map_spacing_m", "max_range_m", "normal_max_gap_m",
                          "gate_start_m", "gate_end_m", "kernel_m", "sigma_m", "tol_m",
                          "tol_rad", "odom_sigma_m", "odom_sigma_rad")
-        require_non_negative(self, "normal_radius_m", "keyframe_distance_m",
+        require_non_negative(self, "normal_radius_m", "keyframe_distance_m", "reference_spacing_m",
                              "keyframe_angle_rad",
                              "odom_sigma_per_m", "odom_sigma_per_rad", "min_information")
         require_range(self, "normal_max_flatness", 0.0, 1.0)
@@ -168,6 +178,10 @@ class ICPLocalizer(Localizer):
     def _rebuild(self) -> None:
         self._ref = np.concatenate([w for w, _ in self._pieces])
         self._nrm = np.concatenate([n for _, n in self._pieces])
+        if self.params.reference_spacing_m > 0.0 and self._ref.shape[0] > 0:
+            # newest first: the keyframe taken nearest to the pose being matched wins
+            keep = first_in_cell(self._ref[::-1], self.params.reference_spacing_m)[::-1]
+            self._ref, self._nrm = self._ref[keep], self._nrm[keep]
         if self._ref.shape[0] > 0:
             self._grid = build_grid(self._ref, self.params.gate_end_m)
 

@@ -24,8 +24,8 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["GRID_MAX_CELLS", "PIN_INFORMATION", "build_grid", "icp_solve", "nearest_distances",
-           "scan_normals"]
+__all__ = ["GRID_MAX_CELLS", "PIN_INFORMATION", "build_grid", "first_in_cell", "icp_solve",
+           "nearest_distances", "scan_normals"]
 
 GRID_MAX_CELLS = 1 << 20
 """The grid coarsens its cells rather than allocate more than this many."""
@@ -169,28 +169,46 @@ def _reach(meta: np.ndarray, radius: float) -> int:
 def _nearest(qx: float, qy: float, ref: np.ndarray, meta: np.ndarray, start: np.ndarray,
              order: np.ndarray, reach: int) -> tuple[int, float]:
     """Index of the nearest reference point among the cells up to ``reach`` either side
-    of the one holding (qx, qy) and its squared distance (-1, inf when none)."""
+    of the one holding (qx, qy) and its squared distance (-1, inf when none).
+
+    The cells are searched in rings of growing Chebyshev distance from the query's cell,
+    stopping once the best distance is within the next ring's nearest possible one; the
+    result is that of scanning every cell in (column, row, point) order: of equally near
+    points, the first in that order."""
     min_x, min_y, cell = meta[0], meta[1], meta[2]
     nx, ny = int(meta[3]), int(meta[4])
     fx = (qx - min_x) / cell
     fy = (qy - min_y) / cell
     best = -1
     best_d2 = np.inf
+    best_c = -1
+    best_k = -1
     if fx < -reach or fy < -reach or fx >= nx + reach or fy >= ny + reach:
         return best, best_d2
     cx = int(math.floor(fx))
     cy = int(math.floor(fy))
-    for ix in range(max(cx - reach, 0), min(cx + reach + 1, nx)):
-        for iy in range(max(cy - reach, 0), min(cy + reach + 1, ny)):
-            c = ix * ny + iy
-            for k in range(start[c], start[c + 1]):
-                j = order[k]
-                dx = ref[j, 0] - qx
-                dy = ref[j, 1] - qy
-                d2 = dx * dx + dy * dy
-                if d2 < best_d2:
-                    best_d2 = d2
-                    best = j
+    for ring in range(reach + 1):
+        if best >= 0 and best_d2 < ((ring - 1) * cell) ** 2:
+            break  # every cell of this ring is at least (ring - 1) cells away
+        for ix in range(max(cx - ring, 0), min(cx + ring + 1, nx)):
+            edge_x = ix == cx - ring or ix == cx + ring
+            iy = cy - ring
+            while iy <= cy + ring:
+                if 0 <= iy < ny:
+                    c = ix * ny + iy
+                    for k in range(start[c], start[c + 1]):
+                        j = order[k]
+                        dx = ref[j, 0] - qx
+                        dy = ref[j, 1] - qy
+                        d2 = dx * dx + dy * dy
+                        if d2 < best_d2 or (d2 == best_d2 and (c < best_c or (
+                                c == best_c and k < best_k))):
+                            best_d2 = d2
+                            best = j
+                            best_c = c
+                            best_k = k
+                # interior columns hold only this ring's first and last rows
+                iy += 1 if edge_x or iy == cy + ring else 2 * ring
     return best, best_d2
 
 
@@ -299,3 +317,17 @@ def icp_solve(src: np.ndarray, ref: np.ndarray, nrm: np.ndarray, meta: np.ndarra
             break
     x[2] = math.atan2(math.sin(x[2]), math.cos(x[2]))
     return x, h_data, matched, iterations, mean_abs
+
+
+@njit(cache=True)
+def first_in_cell(points: np.ndarray, cell: float) -> np.ndarray:
+    """Mask (N,) of the first point of ``points`` (N, 2) in each ``cell`` [m] square."""
+    n = points.shape[0]
+    keep = np.zeros(n, dtype=np.bool_)
+    seen = dict()
+    for i in range(n):
+        key = (int(math.floor(points[i, 0] / cell)), int(math.floor(points[i, 1] / cell)))
+        if key not in seen:
+            seen[key] = 1
+            keep[i] = True
+    return keep

@@ -52,10 +52,16 @@ class ICPGraphParams:
     """Parameters of `ICPGraphLocalizer` (SI units), each with the physical reason for its
     default.
 
-    Tracking: ``submap_scans``, ``keyframe_distance_m`` [m], ``keyframe_angle_rad`` [rad]
-    and ``normal_radius_m`` [m] as in `ICPParams` (the other ICP settings keep their
-    defaults); a 20-keyframe submap averages the LMS 200's per-beam offsets, so the
-    normal fits need less reach than `ICPParams`' 0.3 m.
+    Tracking: ``submap_scans``, ``keyframe_distance_m`` [m], ``keyframe_angle_rad`` [rad],
+    ``normal_radius_m`` [m] and ``reference_spacing_m`` [m] as in `ICPParams` (the other
+    ICP settings keep their defaults); a 20-keyframe submap averages the LMS 200's
+    per-beam offsets, so the normal fits need less reach than `ICPParams`' 0.3 m. Its 20
+    overlapping keyframes put 10-20 points per centimetre on a near wall (a 0.5 deg
+    scanner), which the neighbour search pays for in every iteration;
+    ``reference_spacing_m`` 0.02 keeps the newest point per 2 cm cell (FR079: median
+    update 6.8 -> 1.7 ms, the relations within 0.5 mm on Intel, ACES and FR079) but
+    averages fewer keyframes, and on the simulated 1 deg scanner the short aliased loop
+    drifts more (mean ATE 0.088 -> 0.127 m over 12 seeds), so it is off by default.
 
     Graph: a node every ``node_distance_m`` [m] or ``node_angle_rad`` [rad]; chain edges
     with standard deviations ``chain_sigma_m`` [m] and ``chain_sigma_rad`` [rad] per node
@@ -104,6 +110,7 @@ class ICPGraphParams:
     keyframe_distance_m: float = 0.1
     keyframe_angle_rad: float = 0.05
     normal_radius_m: float = 0.15
+    reference_spacing_m: float = 0.0
     node_distance_m: float = 1.0
     node_angle_rad: float = 0.5
     chain_sigma_m: float = 0.02
@@ -157,7 +164,8 @@ class ICPGraphParams:
             raise ValueError(f"ICPGraphParams.loop_min_age_nodes ({self.loop_min_age_nodes}) "
                              f"must exceed 2 * loop_window_nodes ({self.loop_window_nodes})")
         ICPParams(submap_scans=self.submap_scans, keyframe_distance_m=self.keyframe_distance_m,
-                  keyframe_angle_rad=self.keyframe_angle_rad, normal_radius_m=self.normal_radius_m)
+                  keyframe_angle_rad=self.keyframe_angle_rad, normal_radius_m=self.normal_radius_m,
+                  reference_spacing_m=self.reference_spacing_m)
 
 
 _TRACKING = {f.name for f in fields(ICPParams)}

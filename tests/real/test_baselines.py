@@ -14,12 +14,14 @@ from benchmarks.real_data import replay_localizer
 from benchmarks.relations import score_relations
 from corridor_env.geometry import Pose2D, Scan
 from hardware.logs import read_carmen, read_relations
-from localizers.icp_core import scan_normals
+from localizers.icp_core import _nearest, _reach, build_grid, scan_normals
 
 ICP_CONFIGS = [
     {},
     {"submap_scans": 5, "keyframe_distance_m": 0.1, "keyframe_angle_rad": 0.05},
     {"reference": "map", "keyframe_distance_m": 0.1, "keyframe_angle_rad": 0.05},
+    {"submap_scans": 20, "keyframe_distance_m": 0.1, "keyframe_angle_rad": 0.05,
+     "reference_spacing_m": 0.02},
 ]
 
 increments = st.builds(Pose2D, st.floats(-0.5, 0.5), st.floats(-0.5, 0.5), st.floats(-3.0, 3.0))
@@ -220,3 +222,52 @@ def test_scan_normals_average_out_per_beam_range_offsets(seed):
     narrow, _, narrow_n = along_wall_information(0.0)
     assert wide < 0.005 and wide_max < 0.2 and wide_n > 0.8 * angles.size
     assert wide < 0.5 * narrow and wide_n > narrow_n
+
+
+def test_a_thinned_reference_keeps_the_newest_point_per_cell(ray_cast, room):
+    loc = localizers.make("icp", submap_scans=20, keyframe_distance_m=0.05,
+                          reference_spacing_m=0.05)
+    full = localizers.make("icp", submap_scans=20, keyframe_distance_m=0.05)
+    pose = Pose2D(-0.5, 0.2, 0.1)
+    for est in (loc, full):
+        est.reset(ray_cast(room, pose), pose)
+    for _ in range(8):
+        pose = pose.compose(Pose2D(0.06, 0.0, 0.02))
+        scan = ray_cast(room, pose)
+        assert loc.update(scan).pose.distance_to(pose) < 1e-2  # no odometry: ICP alone
+        full.update(scan)
+    cells = np.floor(loc._ref / 0.05).astype(int)
+    assert len({tuple(c) for c in cells}) == len(cells)  # one point per cell
+    assert len(cells) < len(full._ref) / 3  # eight overlapping keyframes thinned
+    newest = loc._pieces[-1][0]  # the last keyframe's point holds each cell it reaches
+    kept = {tuple(c): q for c, q in zip(cells, loc._ref, strict=True)}
+    newest_set = {tuple(q) for q in newest}
+    assert all(tuple(kept[tuple(c)]) in newest_set
+               for c in np.floor(newest / 0.05).astype(int))
+
+
+def test_ring_search_finds_the_first_of_the_nearest_points_as_a_full_scan_would():
+    rng = np.random.default_rng(3)
+
+    def scan_all(q, ref, meta, start, order, reach):
+        min_x, min_y, cell, nx, ny = meta[0], meta[1], meta[2], int(meta[3]), int(meta[4])
+        cx, cy = math.floor((q[0] - min_x) / cell), math.floor((q[1] - min_y) / cell)
+        best, best_d2 = -1, np.inf
+        for ix in range(max(cx - reach, 0), min(cx + reach + 1, nx)):
+            for iy in range(max(cy - reach, 0), min(cy + reach + 1, ny)):
+                c = ix * ny + iy
+                for j in order[start[c]:start[c + 1]]:
+                    d2 = float(np.sum((ref[j] - q) ** 2))
+                    if d2 < best_d2:
+                        best, best_d2 = j, d2
+        return best
+
+    for _ in range(12):
+        ref = rng.normal(size=(int(rng.integers(5, 300)), 2)) * rng.uniform(0.2, 4.0)
+        ref = np.vstack([np.round(ref, 1), ref[:8]])  # exact duplicates and ties
+        meta, start, order = build_grid(ref, float(rng.uniform(0.05, 0.4)))
+        for q in rng.normal(size=(150, 2)) * 5:
+            for gate in (0.1, 0.6, 2.0):
+                reach = _reach(meta, gate)
+                found, _ = _nearest(q[0], q[1], ref, meta, start, order, reach)
+                assert found == scan_all(q, ref, meta, start, order, reach)
