@@ -562,6 +562,11 @@ class WallDistanceLocalizer(ProfiledLocalizer):
         self._since = self._since.compose(motion)
         features = tuple(walls.values())
         previous = self._kf_walls
+        # the directions are compared as seen, not turned by the odometry's rotation: after a
+        # turn of more than slope_range since the keyframe no wall pairs and the odometry
+        # carries the turn. Pairing across it fused more scans, but the laser's rotation in
+        # fast turns is its least reliable (all three methods see 4-12 % less than the
+        # odometry there): Intel 6.46 -> 6.36 m over all relations, ACES 0.25 -> 0.48 m.
         pairs = [(previous[c], w) for c, w in walls.items() if c in previous
                  and abs(_wrap_half(previous[c].angle - w.angle)) < p.slope_range]
         x_odom = self._since.as_array()
