@@ -38,6 +38,7 @@ from corridor_env.config import require_in, require_non_negative, require_positi
 from corridor_env.geometry import Pose2D, Scan
 from localizers.base import Estimate, Localizer
 from localizers.icp_core import (
+    GRID_CELL_OF_GATE,
     build_grid,
     first_in_cell,
     icp_solve,
@@ -183,7 +184,7 @@ class ICPLocalizer(Localizer):
             keep = first_in_cell(self._ref[::-1], self.params.reference_spacing_m)[::-1]
             self._ref, self._nrm = self._ref[keep], self._nrm[keep]
         if self._ref.shape[0] > 0:
-            self._grid = build_grid(self._ref, self.params.gate_end_m)
+            self._grid = build_grid(self._ref, GRID_CELL_OF_GATE * self.params.gate_end_m)
 
     def move_frame(self, transform: Pose2D) -> None:
         """Re-express everything in a corrected world frame: the pose, the keyframes and

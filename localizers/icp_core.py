@@ -24,11 +24,17 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["GRID_MAX_CELLS", "PIN_INFORMATION", "build_grid", "first_in_cell", "icp_solve",
+__all__ = ["GRID_CELL_OF_GATE", "GRID_MAX_CELLS", "PIN_INFORMATION", "build_grid", "first_in_cell", "icp_solve",
            "nearest_distances", "scan_normals"]
 
 GRID_MAX_CELLS = 1 << 20
 """The grid coarsens its cells rather than allocate more than this many."""
+
+GRID_CELL_OF_GATE = 0.25
+"""Grid cell side as a share of the final correspondence gate: with cells of the gate's
+size a dense submap (20 overlapping keyframes of a 0.5 deg scanner) puts a hundred points
+in each of the 9 cells a query reads; quarter cells let the ring search stop after the
+first ring or two (FR079: ICP tracking 35 % cheaper; the same matches)."""
 
 PIN_INFORMATION = 1e12
 """Information [1/m^2 or 1/rad^2] that pins an unobservable direction to the prior."""

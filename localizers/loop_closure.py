@@ -37,7 +37,7 @@ from localizers.correlative import (
     max_pyramid,
     thin_points,
 )
-from localizers.icp_core import build_grid, icp_solve
+from localizers.icp_core import GRID_CELL_OF_GATE, build_grid, icp_solve
 
 __all__ = ["LoopJob", "LoopMatch", "LoopSettings", "path_lengths", "search_window"]
 
@@ -189,7 +189,8 @@ class LoopJob:
         ref, nrm = self._submap
         src = self._scan
         x, h, matched, _, residual = icp_solve(
-            src, ref, nrm, *build_grid(ref, s.gate_m), guess, guess, np.zeros((3, 3)),
+            src, ref, nrm, *build_grid(ref, GRID_CELL_OF_GATE * s.gate_end_m), guess, guess,
+            np.zeros((3, 3)),
             s.gate_m, s.gate_end_m, s.gate_decay, s.kernel_m, s.sigma_m, s.max_iterations,
             s.tol_m, s.tol_rad, 0.0)
         if not np.all(np.isfinite(x)):
