@@ -7,17 +7,23 @@ Every control step:
    settles every cell within a few metres of cost around the robot) gives each cell its
    cost-to-go; it is replanned every ``replan_every`` calls or when the robot's cell is
    cut off. Its impassable band is half the robot's body width (plus ``safety_margin``),
-   not the turning disc: the exact footprint test below decides what fits.
-2. **People.** Returns on cells where something moved in are clustered and tracked
-   frame to frame (`planners.tracking`); each person is predicted at its observed
-   velocity over the horizon.
+   not the turning disc: the exact footprint test below decides what fits. Gaps
+   narrower than ``2 * narrow_clearance`` cost more (an office door is taken only when
+   no wide way is much longer), the current path is kept unless a new one is
+   ``commitment`` cheaper (unseen space counts as free, so routes of equal cost swap as
+   the scans reveal more), and the grid is *sticky*: walls fade under grazing beams
+   instead of vanishing, people's cells are freed at once (`planners.occupancy`).
+2. **People.** Returns not on settled cells are clustered and tracked frame to frame
+   (`planners.tracking`); each walking person is predicted at its observed velocity
+   over the horizon, and its returns stay obstacle points where it is now.
 3. **Dynamic window.** Wheel-speed pairs (left, right) are sampled, ``samples`` per
    wheel, within what the wheels reach in one control period from the last command
    (``max_wheel_accel * dt`` of the body) and the motor limit, with the forward speed at
    most ``max_speed`` and at least ``-max_reverse``.
 4. **Rollouts.** Each pair is held for ``horizon`` [s] (an arc), checked every ``dt``
-   against the obstacle points (every scanner's returns plus the grid's remembered walls
-   within reach) with the robot's box footprint, and against the predicted people (also
+   against the obstacle points (every scanner's returns, the settled returns
+   remembered where no scanner sees now, and the grid's remembered walls within reach)
+   with the robot's box footprint, and against the predicted people (also
    while the robot would stand at the arc's end, up to ``people_horizon``).
    A pair is *admissible* (Fox et al.) when the robot, after one period at that speed,
    can still brake to a stop at ``max_wheel_accel`` along its arc without touching an
@@ -33,7 +39,8 @@ Every control step:
    as the command's ``wheels``.
 
 When no pair is admissible: if some pairs only meet a predicted person, the robot
-*yields* with the one that meets the person latest (and keeps clear of the obstacles); otherwise it *rotates to free*
+*yields* with the one that keeps farthest from the predicted people (and clear of the
+obstacles); otherwise it *rotates to free*
 (turning in place toward the most open direction of the scans) or, if even that
 touches something, *recovers* by backing away along the pair that gains the most
 clearance. After ``max_blocked`` such calls in a row, or with no progress over
@@ -49,7 +56,7 @@ import numpy as np
 from numba import njit
 from scipy.spatial import cKDTree
 
-from corridor_env.config import require_non_negative, require_positive
+from corridor_env.config import require_non_negative, require_positive, require_range
 from corridor_env.geometry import Pose2D, Scan
 from corridor_env.platform import Body
 from planners.base import Command, require_count
@@ -67,7 +74,16 @@ _NAV_WEIGHT = 1.5  # heuristic weight of the global A* (its path is at most 1.5 
 _SETTLED = 5  # [steps] a cell hit this many steps in a row is a wall, box or someone standing
 _WALL_GAP = 0.2  # [m] a person's returns lie at least this far from every explained return
 _WALKING = 0.45  # [m/s] a slower track is left to the obstacle points
-_SAME_PACE = 0.4  # [m/s] a track this near the robot's own velocity is not a walking person
+
+
+def _thin(points: np.ndarray) -> np.ndarray:
+    """The first point (in order) of each ``_VOXEL`` square the points (N, 2) [m] fall in."""
+    if len(points) == 0:
+        return points.reshape(0, 2)
+    cells = np.floor(points / _VOXEL).astype(np.int64)
+    key = (cells[:, 0] << 32) + (cells[:, 1] & 0xFFFFFFFF)
+    _, first = np.unique(key, return_index=True)
+    return points[np.sort(first)]
 
 
 @njit(cache=True)
@@ -224,16 +240,21 @@ class DwaParams(WavefrontParams):
     heading_lookahead: float = 1.5
     max_blocked: int = 150
     track_range: float = 6.0
+    commitment: float = 0.25
+    narrow_clearance: float = 0.5
+    narrow_weight: float = 20.0
+    commitment_width: float = 1.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if not isinstance(self.body, Body):
             raise ValueError(f"DwaParams.body must be a corridor_env.platform.Body, got {self.body!r}")
-        require_positive(self, "horizon", "people_horizon", "people_margin", "reach", "clearance_cap", "track_range",
+        require_positive(self, "horizon", "people_horizon", "commitment_width", "people_margin", "reach", "clearance_cap", "track_range",
                          "people_cap", "heading_lookahead")
-        require_non_negative(self, "max_reverse", "w_progress", "w_heading", "w_clearance",
+        require_non_negative(self, "narrow_clearance", "narrow_weight", "max_reverse", "w_progress", "w_heading", "w_clearance",
                              "w_people", "w_speed", "collision_penalty", "people_penalty")
         require_count(self, "samples", "max_blocked")
+        require_range(self, "commitment", 0.0, 0.9)
 
 
 class DwaPlanner(WavefrontPlanner):
@@ -250,16 +271,46 @@ class DwaPlanner(WavefrontPlanner):
         # cost around the robot: the cells the rollouts end in hold their cost-to-go.
         self._slack_m, self._weight = _NAV_SLACK, _NAV_WEIGHT
         self._moving_layer = False  # people are the rollouts' business, not the grid's
+        self._sticky_walls = True  # walls fade instead of vanishing under grazing beams
         self.tracker = PeopleTracker()
         self._wheels = (0.0, 0.0)
         self._blocked = 0
         self._unexplained = np.zeros((0, 2))
+        self._memory = np.zeros((0, 2))  # settled returns [m], world frame
 
     def _reset(self) -> None:
         super()._reset()
         self.tracker.reset()
+        self._memory = np.zeros((0, 2))
         self._wheels = (0.0, 0.0)
         self._blocked = 0
+
+    def _adjust_cost(self, cost: np.ndarray) -> np.ndarray:
+        """Narrow passages and path commitment. A cell nearer than ``narrow_clearance``
+        [m] to an obstacle costs ``narrow_weight`` more: the global path takes a gap that
+        leaves the robot little room to turn (an office's 0.9 m door) only when no wide
+        way is much longer, so it does not lead the robot through every door toward a
+        goal beyond unseen rooms. Path commitment: the cells within ``commitment_width`` [m] of the current global
+        path cost ``1 - commitment`` times as much, so a new route must be that much
+        cheaper to take over (a band, so stepping aside for a person costs nothing). Without it
+        two routes of about equal cost through unseen space (a side corridor and the one
+        ahead) swap as each scan reveals a little more, and the robot turns back and forth."""
+        path, g, p = self._path, self.grid, self.params
+        cost = cost + p.narrow_weight * (self._free_distance < p.narrow_clearance)
+        if len(path) < 2 or p.commitment <= 0.0:
+            return cost
+        cols = np.floor((path[:-1, 0] - g.origin[0]) / g.resolution).astype(np.int64)
+        rows = np.floor((path[:-1, 1] - g.origin[1]) / g.resolution).astype(np.int64)
+        k = math.ceil(p.commitment_width / g.resolution)
+        dr, dc = np.mgrid[-k:k + 1, -k:k + 1]
+        disc = np.hypot(dr, dc) <= k
+        rows = (rows[:, None] + dr[disc][None, :]).ravel()
+        cols = (cols[:, None] + dc[disc][None, :]).ravel()
+        inside = (rows >= 0) & (rows < cost.shape[0]) & (cols >= 0) & (cols < cost.shape[1])
+        band = np.zeros(cost.shape, dtype=bool)
+        band[rows[inside], cols[inside]] = True
+        cost[band] *= 1.0 - p.commitment
+        return cost
 
     def _needs_replan(self, cell: tuple[int, int], points: np.ndarray) -> bool:
         """Replan every ``replan_every`` calls or when the robot's cell is cut off; people
@@ -290,30 +341,35 @@ class DwaPlanner(WavefrontPlanner):
                       <= self.params.track_range]
         settled = self.grid.settled_at(near, _SETTLED)
         fresh, known = near[~settled], near[settled]
+        self._remember(pose, known)
         if len(fresh) and len(known):
             gap, _ = cKDTree(known).query(fresh, distance_upper_bound=_WALL_GAP)
             fresh = fresh[~np.isfinite(gap)]
         self._unexplained = fresh
 
+    def _remember(self, pose: Pose2D, known: np.ndarray) -> None:
+        """Fold the settled returns (walls, boxes) into the point memory: one point per
+        ``_VOXEL`` square within ``track_range``, so the rollouts see the walls beside
+        the robot, between the scanners' fields, where they are (not a cell centre)."""
+        mem = np.vstack([known, self._memory])
+        mem = mem[np.hypot(mem[:, 0] - pose.x, mem[:, 1] - pose.y) <= self.params.track_range]
+        self._memory = _thin(mem)
+
     def _people(self, scans: tuple[Scan, ...]) -> list[Track]:
         return self.tracker.update(self._unexplained, scans[0].stamp, self.params.body.dt)
 
-    def _moving_people(self, pose: Pose2D, tracks: list[Track]) -> list[Track]:
-        """The confirmed tracks (seen ``_CONFIRM`` frames) that walk (``_WALKING``) unlike the robot: a
-        cluster keeping pace with the robot is a piece of wall whose visible part travels
-        with the scanner (or someone walking along, no threat either); it stays a point
-        obstacle."""
-        v = 0.5 * (self._wheels[0] + self._wheels[1])
-        vx, vy = v * math.cos(pose.theta), v * math.sin(pose.theta)
-        return [t for t in tracks if t.seen >= _CONFIRM and math.hypot(*t.velocity) > _WALKING
-                and math.hypot(t.velocity[0] - vx, t.velocity[1] - vy) > _SAME_PACE]
+    def _moving_people(self, tracks: list[Track]) -> list[Track]:
+        """The confirmed tracks (seen ``_CONFIRM`` frames) that walk (``_WALKING``), at any
+        pace: someone overtaking the robot at about its own speed comes up alongside.
+        Their returns stay obstacle points too (where the person is now)."""
+        return [t for t in tracks if t.seen >= _CONFIRM and math.hypot(*t.velocity) > _WALKING]
 
     def _plan(self, pose: Pose2D, scans: tuple[Scan, ...]) -> Command:
         p, b = self.params, self.params.body
         points, cell, reason = self._global_plan(pose, scans)
         if reason:
             return Command(stuck=True, reason=reason)
-        tracks = self._moving_people(pose, self._people(scans))
+        tracks = self._moving_people(self._people(scans))
         obstacles = self._obstacles(pose, points, tracks)
         people = np.array([t.position for t in tracks]).reshape(-1, 2)
         pvel = np.array([t.velocity for t in tracks]).reshape(-1, 2)
@@ -343,21 +399,31 @@ class DwaPlanner(WavefrontPlanner):
                        reason=reason or mode, wheels=(wl, wr))
 
     def _obstacles(self, pose: Pose2D, points: np.ndarray, tracks: list[Track]) -> np.ndarray:
-        """The obstacle points (N, 2) [m] a rollout can come near: the scans' returns that
-        are not a tracked person's and the walls the grid remembers, within what the
-        horizon reaches plus ``clearance_cap``, thinned to one per ``_VOXEL`` square."""
+        """The obstacle points (N, 2) [m] a rollout can come near, within what the horizon
+        reaches plus ``clearance_cap``, thinned to one per ``_VOXEL`` square: the scans'
+        returns (a tracked person's too: it is there now), the remembered settled returns
+        the scans do not see now (beside the robot, between the scanners' fields), and the
+        grid's remembered wall cells that neither gives (a cell centre lies up to 0.7
+        cells off the wall, so a cell near a return is left out)."""
         p, b = self.params, self.params.body
         reach = min(p.reach, max(p.max_speed, p.max_reverse) * p.horizon
                     + 0.5 * math.hypot(b.length, b.width) + p.clearance_cap)
+        self._memory = self._memory[self.grid.occupied_at(self._memory)]  # faded: forgotten
+        seen = points[np.hypot(points[:, 0] - pose.x, points[:, 1] - pose.y)
+                      <= reach + self.grid.resolution]
+        mem = self._memory[np.hypot(self._memory[:, 0] - pose.x, self._memory[:, 1] - pose.y)
+                           <= reach]
+        if len(mem) and len(seen):  # what the scans see now, they give
+            gap, _ = cKDTree(seen).query(mem, distance_upper_bound=2 * _VOXEL)
+            mem = mem[~np.isfinite(gap)]
+        seen = np.vstack([seen, mem])
         cells = self.grid.static_cells(pose.x, pose.y, reach)
-        pts = np.vstack([points, cells])
+        if len(cells) and len(seen):  # a cell centre is up to 0.7 cells off the wall
+            gap, _ = cKDTree(seen).query(cells, distance_upper_bound=self.grid.resolution)
+            cells = cells[~np.isfinite(gap)]
+        pts = np.vstack([seen, cells])
         pts = pts[np.hypot(pts[:, 0] - pose.x, pts[:, 1] - pose.y) <= reach]
-        for t in tracks:  # a person's returns are in the prediction, where it will be
-            if len(pts) and (t.missed == 0 or t.seen > 1):
-                pts = pts[np.hypot(pts[:, 0] - t.position[0], pts[:, 1] - t.position[1])
-                          > t.radius + 0.15]
-        _, first = np.unique(np.floor(pts / _VOXEL).astype(np.int64), axis=0, return_index=True)
-        return np.ascontiguousarray(pts[np.sort(first)])
+        return np.ascontiguousarray(_thin(pts))
 
     def _target(self) -> tuple[float, float]:
         """The global path's point ``heading_lookahead`` [m] along it (or the goal)."""
@@ -376,9 +442,9 @@ class DwaPlanner(WavefrontPlanner):
         if admissible.any():
             return int(np.argmax(np.where(admissible, self._score(pose, r, left, right), -np.inf))), ""
         static_ok = r[:, _BRAKE_STATIC] > 0
-        if static_ok.any():  # only people in the way: yield, meeting them as late as possible
+        if static_ok.any():  # only people in the way: yield, keeping as far from them as it can
             room = np.clip(r[:, _STATIC_MIN] / p.clearance_cap, 0.0, 1.0)
-            key = np.where(static_ok, r[:, _PEOPLE_HIT] + 5.0 * room + 0.01 * r[:, _PEOPLE_MIN],
+            key = np.where(static_ok, r[:, _PEOPLE_MIN] + 0.05 * room + 1e-3 * r[:, _PEOPLE_HIT],
                            -np.inf)
             return int(np.argmax(key)), "yielding to a person"
         # rotate to free: in place toward the scans' most open direction

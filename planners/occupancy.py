@@ -2,7 +2,11 @@
 
 Each valid return within ``max_range`` marks its end cell occupied and the cells its beam
 crossed free *now* (log-odds at most the miss value, whatever they held), so the cells a
-walking person left are freed by the first beam that sees through them; a beam with no
+walking person left are freed by the first beam that sees through them (a ``sticky`` grid
+lets the cells hit in several steps that nothing moved into fade instead: walls);
+a beam clears none of the cells within 1.5 cells (perpendicular) of the surface it hits,
+whose incidence the neighbouring returns give, since a beam at a grazing angle runs
+through the free part of that surface's cells; a beam with no
 return (or a farther one) clears the cells along it up to ``max_range`` (clipped to the
 grid). Far returns are left out because a small heading error of the pose moves them most.
 A hit on a cell that had been seen free at least twice, with no unseen neighbour and no
@@ -30,6 +34,10 @@ __all__ = ["OccupancyGrid", "as_segments"]
 
 _HIT, _MISS, _LOW, _HIGH = 0.9, -0.4, -2.0, 3.5  # log-odds update and clamp
 _SEEN_FREE = 2.0 * _MISS  # a cell at or below this log-odds was seen free at least twice
+_STICKY_HITS = 4  # [steps] a cell hit in this many steps is a wall to a sticky grid
+_SURFACE_CELLS = 1.5  # [cells] a beam clears nothing this near (perpendicular) to the surface it hits
+_SURFACE_GAP = 0.35  # [m per m of range] neighbouring returns this near lie on one surface
+# (down to ~3 deg of incidence at 1 deg beams)
 
 
 @njit(cache=True)
@@ -49,9 +57,44 @@ def _moved_in(logodds, flagged_at, recent, row, col):
 
 
 @njit(cache=True)
-def _insert_rays(logodds, flagged_at, streak, last_hit, stamp, scan_index, memory, origin_x,
-                 origin_y, resolution, x, y, theta, ranges, cos_a, sin_a, range_min, range_max,
-                 max_range):
+def _surface_margin(ranges, cos_a, sin_a, i, range_min, range_max, resolution):
+    """The length [m] at the end of beam ``i`` that runs within ``_SURFACE_CELLS`` cells of
+    the surface it hits: ``_SURFACE_CELLS * resolution / sin(incidence)``, the incidence
+    the angle between the beam and the line through its neighbours' returns (on the same
+    surface: within ``_SURFACE_GAP`` times the range of the return); capped at the range. Without a
+    neighbour on the surface, a head-on hit (one cell)."""
+    n = ranges.shape[0]
+    r = ranges[i]
+    px, py = r * cos_a[i], r * sin_a[i]
+    ax, ay, bx, by = px, py, px, py
+    found = 0
+    for j in (i - 1, i + 1):
+        if j < 0 or j >= n:
+            continue
+        q = ranges[j]
+        if not (q >= range_min and q <= range_max):
+            continue
+        qx, qy = q * cos_a[j], q * sin_a[j]
+        if math.hypot(qx - px, qy - py) > _SURFACE_GAP * r:
+            continue
+        if j < i:
+            ax, ay = qx, qy
+        else:
+            bx, by = qx, qy
+        found += 1
+    tx, ty = bx - ax, by - ay
+    norm = math.hypot(tx, ty)
+    if found == 0 or norm <= 0.0:
+        return _SURFACE_CELLS * resolution
+    # |sin| of the angle between the beam (cos_a, sin_a) and the surface tangent
+    sine = abs(cos_a[i] * ty - sin_a[i] * tx) / norm
+    return min(r, _SURFACE_CELLS * resolution / max(sine, 1e-3))
+
+
+@njit(cache=True)
+def _insert_rays(logodds, flagged_at, streak, last_hit, last_miss, hits, sticky, stamp, scan_index,
+                 memory, origin_x, origin_y, resolution, x, y, theta, ranges, cos_a, sin_a,
+                 range_min, range_max, max_range):
     """One scan into the grid in three passes over the beams: flag the hit cells where
     something moved in (`_moved_in`), clear the cells the beams crossed (they are free
     now, whatever they held), then mark the hit cells occupied (a hit wins over a grazing
@@ -79,7 +122,12 @@ def _insert_rays(logodds, flagged_at, streak, last_hit, stamp, scan_index, memor
                         if _moved_in(logodds, flagged_at, scan_index - memory, row, col):
                             flagged_at[row, col] = scan_index
             elif stage == 1:
-                length = r if hit else min(range_max, max_range)
+                # a return on a surface seen at a grazing angle: the beam runs within a
+                # cell of that surface over its last res / sin(incidence), through the
+                # free sliver of the surface's own cells; it clears none of them there
+                keep = _surface_margin(ranges, cos_a, sin_a, i, range_min, range_max,
+                                       resolution) if valid else 0.0
+                length = r - keep if hit else min(range_max, max_range, r - keep)
                 last = -1
                 for k in range(int(length / step)):
                     col = int(math.floor((x + k * step * dx - origin_x) / resolution))
@@ -89,7 +137,14 @@ def _insert_rays(logodds, flagged_at, streak, last_hit, stamp, scan_index, memor
                     if (col == end_col[i] and row == end_row[i]) or row * nx + col == last:
                         continue
                     last = row * nx + col
-                    logodds[row, col] = max(_LOW, min(logodds[row, col] + _MISS, _MISS))
+                    value = logodds[row, col]
+                    if sticky and value > 0.0 and hits[row, col] >= _STICKY_HITS \
+                            and flagged_at[row, col] <= scan_index - memory:
+                        if last_miss[row, col] != scan_index:  # a wall fades, once a scan
+                            last_miss[row, col] = scan_index
+                            logodds[row, col] = max(_LOW, value + _MISS)
+                    else:
+                        logodds[row, col] = max(_LOW, min(value + _MISS, _MISS))
                     if not hit or k * step < r - 2.0 * resolution:
                         streak[row, col] = 0  # seen through, not just grazed near the end
             elif end_row[i] >= 0:
@@ -98,6 +153,7 @@ def _insert_rays(logodds, flagged_at, streak, last_hit, stamp, scan_index, memor
                 if last_hit[row, col] != stamp:  # once per step, however many beams
                     last_hit[row, col] = stamp
                     streak[row, col] += 1
+                    hits[row, col] += 1
 
 
 def as_segments(walls: ArrayLike, name: str = "walls") -> NDArray[np.float64]:
@@ -115,10 +171,15 @@ def as_segments(walls: ArrayLike, name: str = "walls") -> NDArray[np.float64]:
 class OccupancyGrid:
     """A square-cell grid over ``extent = (xmin, ymin, xmax, ymax)`` [m] with cells of
     ``resolution`` [m]; row index follows y, column index follows x. ``moving_memory``
-    [scans]: how long a cell flagged as moved-in counts as moving."""
+    [scans]: how long a cell flagged as moved-in counts as moving. ``sticky``: an
+    occupied cell hit in ``_STICKY_HITS`` steps or more that nothing moved into (a wall,
+    a box) is not freed at once by a beam through it but fades by the miss value, once
+    a step (a beam past a corner or along a wall crosses the free part of the wall's
+    cells); moving cells and those hit a step or two (a person's trail) are freed at
+    once."""
 
     def __init__(self, extent: tuple[float, float, float, float], resolution: float,
-                 moving_memory: int = 10) -> None:
+                 moving_memory: int = 10, sticky: bool = False) -> None:
         xmin, ymin, xmax, ymax = (float(v) for v in extent)
         if not (resolution > 0 and xmax > xmin and ymax > ymin):
             raise ValueError(f"an occupancy grid needs xmax > xmin, ymax > ymin and a positive "
@@ -131,6 +192,9 @@ class OccupancyGrid:
         self.flagged_at = np.full(shape, -(2**62), dtype=np.int64)  # scan that saw it move in
         self.streak = np.zeros(shape, dtype=np.int64)  # steps hit since last seen through
         self._last_hit = np.full(shape, -1, dtype=np.int64)  # step of the latest hit
+        self._last_miss = np.full(shape, -1, dtype=np.int64)  # step of the latest fade
+        self.hits = np.zeros(shape, dtype=np.int64)  # steps in which the cell was hit
+        self.sticky = bool(sticky)
         self._steps = 0  # steps begun (the scans of one step share one)
         self.scans = 0  # scans inserted so far
         self.moving_memory = int(moving_memory)
@@ -171,7 +235,8 @@ class OccupancyGrid:
         the other scanners of the same step, so ``moving_memory`` counts steps)."""
         self.scans += bool(new_step)
         self._steps += bool(new_step)
-        _insert_rays(self.logodds, self.flagged_at, self.streak, self._last_hit, self._steps,
+        _insert_rays(self.logodds, self.flagged_at, self.streak, self._last_hit, self._last_miss,
+                     self.hits, self.sticky, self._steps,
                      self.scans, self.moving_memory,
                      self.origin[0], self.origin[1],
                      self.resolution, sensor.x, sensor.y, sensor.theta, scan.ranges, cos_a, sin_a,
@@ -182,6 +247,7 @@ class OccupancyGrid:
         self.logodds[:] = 0.0
         self.flagged_at[:] = -(2**62)
         self.streak[:] = 0
+        self.hits[:] = 0
 
     def occupied(self) -> NDArray[np.bool_]:
         """Cells believed occupied (seen as hits more than as misses, or a known wall)."""
@@ -206,6 +272,18 @@ class OccupancyGrid:
         out = np.zeros(len(pts), dtype=bool)
         r, c = rows[inside], cols[inside]
         out[inside] = self.static[r, c] | (self.streak[r, c] >= steps)
+        return out
+
+    def occupied_at(self, points: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Whether each world point (M, 2) [m] lies on an occupied cell (`occupied`);
+        points outside the grid are not."""
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        cols = np.floor((pts[:, 0] - self.origin[0]) / self.resolution).astype(np.int64)
+        rows = np.floor((pts[:, 1] - self.origin[1]) / self.resolution).astype(np.int64)
+        inside = (rows >= 0) & (rows < self.shape[0]) & (cols >= 0) & (cols < self.shape[1])
+        out = np.zeros(len(pts), dtype=bool)
+        r, c = rows[inside], cols[inside]
+        out[inside] = self.static[r, c] | (self.logodds[r, c] > 0.0)
         return out
 
     def static_cells(self, x: float, y: float, reach: float) -> NDArray[np.float64]:

@@ -266,6 +266,7 @@ class WavefrontPlanner(Planner):
         self._inflation = p.robot_radius + p.safety_margin  # [m] impassable band of the grid
         self._slack_m, self._weight = _SLACK_M, _TIE_BREAK  # the A*'s stop and heuristic
         self._moving_layer = True  # people impassable and costly on the grid
+        self._sticky_walls = False  # every beam frees the cells it crosses at once
         self._monitor = ProgressMonitor(p.progress_window, p.min_progress, p.max_reversals)
         self.grid: OccupancyGrid | None = None
         self._dist: np.ndarray | None = None
@@ -286,7 +287,7 @@ class WavefrontPlanner(Planner):
             pts = np.vstack([[pose.x, pose.y], self._goal, self._walls.reshape(-1, 2)])
             low, high = pts.min(axis=0) - p.margin, pts.max(axis=0) + p.margin
             extent = (low[0], low[1], high[0], high[1])
-        grid = OccupancyGrid(extent, p.resolution, p.moving_memory)
+        grid = OccupancyGrid(extent, p.resolution, p.moving_memory, sticky=self._sticky_walls)
         grid.add_walls(self._walls)
         return grid
 
@@ -318,10 +319,32 @@ class WavefrontPlanner(Planner):
         else:
             self._free_distance = free_distance
         blocked[goal_cell] = False
+        cost = self._adjust_cost(cost)
         slack = self._slack_m / grid.resolution
-        self._dist = navigation_function(cost, blocked, goal_cell[0], goal_cell[1], cell[0],
-                                         cell[1], slack, self._weight)
+        stop = self._stop_cell(blocked, cell)
+        self._dist = navigation_function(cost, blocked, goal_cell[0], goal_cell[1], stop[0],
+                                         stop[1], slack, self._weight)
         self._since_plan = 0
+
+    def _adjust_cost(self, cost: np.ndarray) -> np.ndarray:
+        """A hook: the cell costs the navigation function runs on (as built here)."""
+        return cost
+
+    def _stop_cell(self, blocked: np.ndarray, cell: tuple[int, int]) -> tuple[int, int]:
+        """Where the A* stops: the robot's cell, or, when it lies in the impassable band
+        (near a wall or a person), the nearest passable cell within the band's reach
+        (`_start_cell` leaves from there); a blocked stop cell is never reached, and
+        the search would expand the whole grid."""
+        if not blocked[cell]:
+            return cell
+        p = self.params
+        reach = math.ceil((p.robot_radius + p.moving_margin) / self.grid.resolution) + 2
+        r0, c0 = max(0, cell[0] - reach), max(0, cell[1] - reach)
+        rows, cols = np.nonzero(~blocked[r0:cell[0] + reach + 1, c0:cell[1] + reach + 1])
+        if rows.size == 0:
+            return cell
+        k = int(np.argmin(np.hypot(rows + r0 - cell[0], cols + c0 - cell[1])))
+        return int(rows[k] + r0), int(cols[k] + c0)
 
     def _start_cell(self, cell: tuple[int, int]) -> tuple[int, int] | None:
         """The robot's cell, or the nearest reachable one when it lies in the inflation."""
