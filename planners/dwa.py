@@ -35,7 +35,8 @@ Every control step:
    predicted people (``people_cap`` [m]), and speed; an arc that would touch an
    obstacle within the horizon if held scores up to ``collision_penalty`` less, the
    sooner the more, one that meets a predicted person (while moving or standing at its
-   end) ``people_penalty`` to half that less, and progress counts only up to the contact. The best pair is sent
+   end) up to ``people_penalty`` less, falling linearly to 0 for a meeting at
+   ``people_horizon``, and progress counts only up to the contact. The best pair is sent
    as the command's ``wheels``.
 
 When no pair is admissible: if some pairs only meet a predicted person, the robot
@@ -496,7 +497,7 @@ class DwaPlanner(WavefrontPlanner):
         late = np.clip((r[:, _PEOPLE_HIT] - 1) / linger, 0.0, 1.0)
         return (p.w_progress * progress + p.w_heading * heading + p.w_clearance * clear
                 + p.w_people * people + p.w_speed * speed - p.collision_penalty * soon
-                - p.people_penalty * meets * (1.0 - 0.5 * late))
+                - p.people_penalty * meets * (1.0 - late))
 
     def _nav_here(self, pose: Pose2D) -> float:
         """The cost-to-go [m] at the robot's position."""
