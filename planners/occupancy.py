@@ -2,11 +2,11 @@
 
 Each valid return within ``max_range`` marks its end cell occupied and the cells its beam
 crossed free *now* (log-odds at most the miss value, whatever they held), so the cells a
-walking person left are freed by the first beam that sees through them (a ``sticky`` grid
-lets the cells hit in several steps that nothing moved into fade instead: walls);
-a beam clears none of the cells within 1.5 cells (perpendicular) of the surface it hits,
-whose incidence the neighbouring returns give, since a beam at a grazing angle runs
-through the free part of that surface's cells; a beam with no
+walking person left are freed by the first beam that sees through them. A ``sticky``
+grid keeps walls: the cells hit in several steps that nothing moved into fade instead,
+and a beam clears none of the cells within 1.5 cells (perpendicular) of the surface it
+hits, whose incidence the neighbouring returns give, since a beam at a grazing angle
+runs through the free part of that surface's cells; a beam with no
 return (or a farther one) clears the cells along it up to ``max_range`` (clipped to the
 grid). Far returns are left out because a small heading error of the pose moves them most.
 A hit on a cell that had been seen free at least twice, with no unseen neighbour and no
@@ -126,7 +126,7 @@ def _insert_rays(logodds, flagged_at, streak, last_hit, last_miss, hits, sticky,
                 # cell of that surface over its last res / sin(incidence), through the
                 # free sliver of the surface's own cells; it clears none of them there
                 keep = _surface_margin(ranges, cos_a, sin_a, i, range_min, range_max,
-                                       resolution) if valid else 0.0
+                                       resolution) if valid and sticky else 0.0
                 length = r - keep if hit else min(range_max, max_range, r - keep)
                 last = -1
                 for k in range(int(length / step)):
@@ -171,7 +171,8 @@ def as_segments(walls: ArrayLike, name: str = "walls") -> NDArray[np.float64]:
 class OccupancyGrid:
     """A square-cell grid over ``extent = (xmin, ymin, xmax, ymax)`` [m] with cells of
     ``resolution`` [m]; row index follows y, column index follows x. ``moving_memory``
-    [scans]: how long a cell flagged as moved-in counts as moving. ``sticky``: an
+    [scans]: how long a cell flagged as moved-in counts as moving. ``sticky``: a beam
+    clears no cell near the surface it hits (see the module docstring), and an
     occupied cell hit in ``_STICKY_HITS`` steps or more that nothing moved into (a wall,
     a box) is not freed at once by a beam through it but fades by the miss value, once
     a step (a beam past a corner or along a wall crosses the free part of the wall's

@@ -59,12 +59,13 @@ def test_dwa_steps_aside_for_a_person_walking_head_on():
         "corridor": [{"path": [[0, 0], [14, 0]], "width": 3.0}],
         "mover": [{"path": [[13, 0.0], [1, 0.0]], "speed": 0.8, "phase": 0.0}],  # turns behind it
         "start": {"pose": [1.0, 0.0, 0.0]}, "goal": {"position": [13.0, 0.0]}}, "hall.toml")
-    # seed 3: dwa passes this person in about half the seeds (21 of seeds 0-39 with the
-    # earlier numpy noise and with corridor_env.noise's streams alike); 3 passes with both
-    result = run_episode(scenario=hall, planner="dwa", localizer="ground_truth", seed=3,
-                         max_steps=400, env_kwargs=_two_lasers())
-    assert result.success and result.collisions == 0
-    assert np.abs(result.trace.true_pose[:, 1]).max() > 0.5  # it left the person's line
+    # dwa passes this person in 31 of seeds 0-39 (2 collisions, 7 stuck or out of time);
+    # seeds 0 and 2 are two of those it passes
+    for seed in (0, 2):
+        result = run_episode(scenario=hall, planner="dwa", localizer="ground_truth", seed=seed,
+                             max_steps=400, env_kwargs=_two_lasers())
+        assert result.success and result.collisions == 0
+        assert np.abs(result.trace.true_pose[:, 1]).max() > 0.5  # it left the person's line
 
 
 def test_dwa_reports_no_path_honestly(world):

@@ -100,18 +100,16 @@ def test_same_inputs_give_the_same_commands(world):
 
 
 def test_a_wall_seen_at_a_grazing_angle_keeps_its_cells(world):
-    """Driving along a wall 0.7 m away, the beams that hit it far ahead run through the
-    free part of its cells: they clear none of them, and a sticky grid keeps the wall
-    a robot passed by (a corner the robot has behind it) while a box that walks off is
-    freed at once."""
+    """Driving along a wall 0.75 m away, the beams that hit it far ahead run through the
+    free part of its cells: a sticky grid clears none of them and keeps the wall the
+    robot passed by, while a box that walks off is freed at once."""
     wall = np.array([[[-1.0, 0.75], [12.0, 0.75]]])
-    for sticky in (False, True):
-        grid = OccupancyGrid((-2.0, -3.0, 14.0, 3.0), 0.2, sticky=sticky)
-        for k in range(40):
-            insert(grid, world, wall, Pose2D(0.1 * k, 0.0, 0.0))
-        cols = [grid.cell(x, 0.75)[1] for x in np.arange(0.2, 10.0, 0.2)]
-        row = grid.cell(0.0, 0.75)[0]
-        assert grid.occupied()[row, cols].mean() > 0.9, sticky  # no holes along the wall
+    grid = OccupancyGrid((-2.0, -3.0, 14.0, 3.0), 0.2, sticky=True)
+    for k in range(40):
+        insert(grid, world, wall, Pose2D(0.1 * k, 0.0, 0.0))
+    cols = [grid.cell(x, 0.75)[1] for x in np.arange(0.2, 10.0, 0.2)]
+    row = grid.cell(0.0, 0.75)[0]
+    assert grid.occupied()[row, cols].mean() > 0.9  # no holes along the wall
     grid = OccupancyGrid((-2.0, -3.0, 14.0, 3.0), 0.2, sticky=True)
     for _ in range(5):
         insert(grid, world, wall, Pose2D())
