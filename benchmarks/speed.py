@@ -156,29 +156,52 @@ def _scan_rows(reps: int) -> tuple[list[dict[str, Any]], float]:
     return rows, numpy20
 
 
-def _env_step_us(scenario: str, reps: int, options: dict[str, Any] | None) -> tuple[float, float]:
-    """Median and p99 [us] of CorridorEnv.step driving ahead (resets not timed)."""
+def _env_step_us(scenario: str, reps: int, options: dict[str, Any] | None
+                 ) -> tuple[float, float, float]:
+    """Median and p99 [us] of CorridorEnv.step driving ahead (resets not timed), and the
+    median in the thread's CPU time."""
     env = CorridorEnv(scenario=scenario)
     env.reset(seed=0, options=options)
     drive = np.array([0.5, 0.5], dtype=np.float32)
-    times = []
+    times, cpu = [], []
     while len(times) < reps:
-        t0 = time.perf_counter()
+        c0, t0 = time.thread_time(), time.perf_counter()
         _, _, terminated, truncated, _ = env.step(drive)
         times.append(time.perf_counter() - t0)
+        cpu.append(time.thread_time() - c0)
         if terminated or truncated:
             env.reset(options=options)
     t = np.array(times[5:]) * 1e6
-    return float(np.median(t)), float(np.percentile(t, 99))
+    return float(np.median(t)), float(np.percentile(t, 99)), float(np.median(cpu[5:])) * 1e6
+
+
+def _numpy_cpu_us(reps: int) -> float:
+    """The numpy reference scan's median in the thread's CPU time [us]."""
+    world = World(box_corridor(20))
+    laser = SimulatedLMS200(LMS200Config())
+    sensor = laser.sensor_pose(Pose2D(10.0, 0.0, 0.3))
+    angles = laser.geometry.angles + sensor.theta
+    cpu = []
+    for _ in range(reps):
+        c0 = time.thread_time()
+        numpy_all_pairs(world.segments, sensor.x, sensor.y, angles, 82.82)
+        cpu.append(time.thread_time() - c0)
+    return float(np.median(cpu)) * 1e6
 
 
 def _env_rows(reps: int, numpy20: float) -> list[dict[str, Any]]:
-    straight, straight99 = _env_step_us("straight", reps,
-                                        {"start": (2.0, 0.0, 0.0), "goal": (28.0, 0.0)})
-    uni, uni99 = _env_step_us("university", reps, None)
+    straight, straight99, straight_cpu = _env_step_us(
+        "straight", reps, {"start": (2.0, 0.0, 0.0), "goal": (28.0, 0.0)})
+    uni, uni99, uni_cpu = _env_step_us("university", reps, None)
+    numpy_cpu = _numpy_cpu_us(max(reps // 10, 20))
     return [
-        _row("env.step (physics + scan + odometry), straight", straight, straight99, numpy20,
-             f"<= {ENV_STEP_GOAL}x the numpy scan", meets=straight <= ENV_STEP_GOAL * numpy20),
+        {**_row("env.step (physics + scan + odometry), straight", straight, straight99,
+                numpy20, f"<= {ENV_STEP_GOAL}x the numpy scan",
+                meets=straight <= ENV_STEP_GOAL * numpy20),
+         "note": f"CPU-time medians (thread time, not inflated by a busy machine's scheduler): "
+                 f"numpy scan {numpy_cpu:.1f} us, env.step straight {straight_cpu:.1f} us "
+                 f"({straight_cpu / numpy_cpu:.2f}x the numpy scan), university {uni_cpu:.1f} us "
+                 f"({uni_cpu / straight_cpu:.2f}x straight)"},
         {**_row("env.step, university, people included", uni, uni99, numpy20,
                 f"<= {UNIVERSITY_GOAL}x straight", meets=uni <= UNIVERSITY_GOAL * straight),
          "note": f"env.step university / straight: {uni / straight:.2f}x "
