@@ -6,8 +6,9 @@ Made by ``gymnasium.make_vec("corridor_env/Corridor-v0", num_envs=N)`` (the regi
 `VectorEnv` defines them: each has its own generator, layout, people, start, goal, wheel
 errors, odometry and laser offsets; they share at most their static walls (one grid for a
 scenario without random obstacles). Sub-env k after ``reset(seed=s)`` is `CorridorEnv`
-after ``reset(seed=s + k)``, bit for bit, step for step (tested). All scans of a step are
-one call of the ray-cast kernel per static grid, all motion one call of the physics kernel.
+after ``reset(seed=s + k)``, bit for bit, step for step (tested). A step is, per block of
+64 sub-envs, one call of the noise kernel and one of the step kernel (`corridor_env.tick`:
+motion, odometry, every scan) per static grid.
 
 Autoreset follows Gymnasium's ``AutoresetMode.NEXT_STEP``: the step after a sub-env
 terminates or truncates resets it (its generator continues, as `CorridorEnv.reset()`
