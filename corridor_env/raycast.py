@@ -137,7 +137,7 @@ def _walk(ox, oy, dx, dy, best, best_i, x0, y0, cell, nx, ny, cell_start, cell_i
 @njit(cache=True, error_model="numpy")
 def scan_grid(px, py, pc, ps, g, per_beam, beam_c, beam_s, a0, inv_inc, max_range, n_static,
               x0, y0, cell, nx, ny, cell_start, cell_items, cell_segs, moving, lo, hi,
-              out_range, out_index):
+              out_range, out_index, work):
     """Scan g by the grid walk into ``out_*[g * B:(g + 1) * B]``: every beam b from sensor
     pose g (px, py, cos pc, sin ps), or with ``per_beam`` from pose g * B + b; the scan's
     world has the moving segments ``moving[lo:hi]`` (indices from n_static). Those are
@@ -145,7 +145,8 @@ def scan_grid(px, py, pc, ps, g, per_beam, beam_c, beam_s, a0, inv_inc, max_rang
     a0 + b / inv_inc) by the angular sweep, each only against the beams in its sector
     (profiled: testing every person's edges against every beam was half of a university
     scan), else against every beam; the nearest of them bounds the walk. Both give the
-    same bits (the same `_hit` on the same beams, in the same order)."""
+    same bits (the same `_hit` on the same beams, in the same order). ``work`` (2, >= B):
+    space for the beams' world directions (the caller's, so no scan allocates)."""
     n_beams = beam_c.shape[0]
     base = g * n_beams
     swept = inv_inc > 0.0 and not per_beam
@@ -156,8 +157,8 @@ def scan_grid(px, py, pc, ps, g, per_beam, beam_c, beam_s, a0, inv_inc, max_rang
         best_i[:] = NO_SEGMENT
         if hi > lo:
             c, s = pc[g], ps[g]
-            dxs = np.empty(n_beams)
-            dys = np.empty(n_beams)
+            dxs = work[0, :n_beams]
+            dys = work[1, :n_beams]
             for b in range(n_beams):
                 dxs[b] = beam_c[b] * c - beam_s[b] * s
                 dys[b] = beam_s[b] * c + beam_c[b] * s
@@ -188,10 +189,11 @@ def _cast_all_source(px, py, pc, ps, beam_c, beam_s, per_beam, max_range, n_stat
                      out_range, out_index, a0, inv_inc):
     """`scan_grid` for ``len(m_lo)`` scans, scan g's world with the moving segments
     ``moving[m_lo[g]:m_hi[g]]``; ``inv_inc`` 0: the beams are not evenly spaced."""
+    work = np.empty((2, beam_c.shape[0]))
     for g in range(m_lo.shape[0]):
         scan_grid(px, py, pc, ps, g, per_beam, beam_c, beam_s, a0, inv_inc, max_range,
                   n_static, x0, y0, cell, nx, ny, cell_start, cell_items, cell_segs, moving,
-                  m_lo[g], m_hi[g], out_range, out_index)
+                  m_lo[g], m_hi[g], out_range, out_index, work)
 
 
 # Serial builds only: numba's threaded builds (parallel=True) measured bimodal on the shared
@@ -242,14 +244,14 @@ def _sweep_segment(ox, oy, theta, ax, ay, ex, ey, dxs, dys, a0, inv_inc, best, b
 
 @njit(cache=True, error_model="numpy")
 def scan_sweep(ox, oy, c, s, beam_c, beam_s, a0, inv_inc, max_range, segs, moving, lo, hi,
-               best, best_i):
+               best, best_i, work):
     """One scan from (ox, oy) with heading cos ``c``, sin ``s`` into ``best``/``best_i``
     (B,), segment by segment (the moving segments ``moving[lo:hi]`` first, as
-    `scan_grid`); beams at angles a0 + b / inv_inc [rad]."""
+    `scan_grid`); beams at angles a0 + b / inv_inc [rad]; ``work`` as `scan_grid`'s."""
     n_beams = beam_c.shape[0]
     n_static = segs.shape[0]
-    dxs = np.empty(n_beams)
-    dys = np.empty(n_beams)
+    dxs = work[0, :n_beams]
+    dys = work[1, :n_beams]
     theta = math.atan2(s, c)
     for b in range(n_beams):  # as in `scan_grid`
         dxs[b] = beam_c[b] * c - beam_s[b] * s
@@ -272,10 +274,11 @@ def _sweep_source(px, py, pc, ps, beam_c, beam_s, a0, inv_inc, max_range, segs, 
     """`scan_sweep` for every pose g (rays g * B + b), pose g's world with the moving
     segments ``moving[m_lo[g]:m_hi[g]]``."""
     n_beams = beam_c.shape[0]
+    work = np.empty((2, n_beams))
     for g in range(px.shape[0]):
         scan_sweep(px[g], py[g], pc[g], ps[g], beam_c, beam_s, a0, inv_inc, max_range, segs,
                    moving, m_lo[g], m_hi[g], out_range[g * n_beams:(g + 1) * n_beams],
-                   out_index[g * n_beams:(g + 1) * n_beams])
+                   out_index[g * n_beams:(g + 1) * n_beams], work)
 
 
 _sweep = njit(cache=True, error_model="numpy")(_sweep_source)

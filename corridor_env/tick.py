@@ -86,6 +86,7 @@ def tick(rows, moves, actions, lo, body, params, normals, uniforms, lasers, tabl
     pc = np.empty(b_max)
     ps = np.empty(b_max)
     heading = np.empty(b_max)
+    beam_dirs = np.empty((2, b_max))
     for j in range(rows.shape[0]):
         r = rows[j]
         if moves[j]:
@@ -154,11 +155,13 @@ def tick(rows, moves, actions, lo, body, params, normals, uniforms, lasers, tabl
             if (lp[L_INV_INC] > 0.0 and not per_beam
                     and n_static + (m_hi - m_lo) <= SWEEP_SEGMENTS_PER_BEAM * nb):
                 scan_sweep(px[0], py[0], pc[0], ps[0], beam_c, beam_s, lp[L_A0], lp[L_INV_INC],
-                           lp[L_CAST_RANGE], point_dir, moving, m_lo, m_hi, best, best_i)
+                           lp[L_CAST_RANGE], point_dir, moving, m_lo, m_hi, best, best_i,
+                           beam_dirs)
             else:
                 scan_grid(px, py, pc, ps, 0, per_beam, beam_c, beam_s, lp[L_A0],
                           lp[L_INV_INC], lp[L_CAST_RANGE], n_static, x0, y0, cell, nx, ny,
-                          cell_start, cell_items, cell_segs, moving, m_lo, m_hi, best, best_i)
+                          cell_start, cell_items, cell_segs, moving, m_lo, m_hi, best, best_i,
+                          beam_dirs)
             model = lp[L_MODEL:L_MODEL + 9]
             if model[5] > 0.0 or model[6] > 0.0:  # weak echoes: the hit segments' directions
                 for b in range(nb):
