@@ -154,15 +154,18 @@ class Scenario:
         """The nominal start moved by a uniform draw within ``start_jitter`` (None: nominal)."""
         if rng is None or not any(self.start_jitter):
             return self.start
-        d = rng.uniform(-1.0, 1.0, 3) * np.asarray(self.start_jitter)
-        return Pose2D(self.start.x + d[0], self.start.y + d[1], self.start.theta + d[2])
+        u = rng.uniform(-1.0, 1.0, 3).tolist()  # as floats: the same products and sums
+        jx, jy, jt = self.start_jitter
+        return Pose2D(self.start.x + u[0] * jx, self.start.y + u[1] * jy,
+                      self.start.theta + u[2] * jt)
 
     def draw_goal(self, rng: np.random.Generator | None) -> tuple[float, float]:
         """The nominal goal moved by a uniform draw within ``goal_jitter`` (None: nominal)."""
         if rng is None or not any(self.goal_jitter):
             return self.goal
-        d = rng.uniform(-1.0, 1.0, 2) * np.asarray(self.goal_jitter)
-        return float(self.goal[0] + d[0]), float(self.goal[1] + d[1])
+        u = rng.uniform(-1.0, 1.0, 2).tolist()
+        return (float(self.goal[0]) + u[0] * self.goal_jitter[0],
+                float(self.goal[1]) + u[1] * self.goal_jitter[1])
 
     def sample(
         self,
