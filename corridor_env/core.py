@@ -231,8 +231,7 @@ class Core:
         robot of ``rows`` into `out` (for robots just reset: their first observation; their
         reward is meaningless)."""
         if self._people:
-            for j in np.flatnonzero(moves).tolist():
-                k = int(rows[j])
+            for k in rows[moves].tolist():
                 if k in self._people:
                     self.worlds[k].advance_movers(self.dt)
         out64, out32, outb = self.out
@@ -267,10 +266,11 @@ class Core:
         if not self._people:
             return _NO_PEOPLE, _NO_MOVING
         if rows.shape[0] == 1:  # one robot (CorridorEnv): its world's own arrays
-            world = self.worlds[int(rows[0])]
-            m = world.n_movers
-            row = self.ranges[int(rows[0])]
-            row[0], row[1], row[2], row[3] = 0, m, 0, 4 * m
+            k = rows[0]
+            world = self.worlds[k]
+            if self.ranges[k, 1] != world.people.shape[0] or self.ranges[k, 0]:
+                m = world.people.shape[0]
+                self.ranges[k] = (0, m, 0, 4 * m)
             return world.people, world.moving_pd
         worlds = [self.worlds[k] for k in rows.tolist()]
         counts = np.array([w.n_movers for w in worlds], dtype=np.int64)
