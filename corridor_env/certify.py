@@ -81,13 +81,10 @@ def _components(region: BaseGeometry) -> list[BaseGeometry]:
     return [g for g in getattr(region, "geoms", [region]) if not g.is_empty]
 
 
-def _entry(pieces: list[BaseGeometry], corridor: BaseGeometry, xy: tuple[float, float]
-           ) -> set[int]:
-    """Indices of the ``pieces`` the robot at ``xy`` reaches: the piece it stands in,
-    or those whose nearest point it drives to straight within ``corridor``."""
-    # a point is covered exactly when it intersects; the _xy form makes no Point (profiled:
-    # the Points and covers() were half of a reset's certification)
-    inside = {k for k, g in enumerate(pieces) if shapely.intersects_xy(g, xy[0], xy[1])}
+def _entry(pieces: list[BaseGeometry], corridor: BaseGeometry, xy: tuple[float, float],
+           inside: set[int]) -> set[int]:
+    """Indices of the ``pieces`` the robot at ``xy`` reaches: those it stands in
+    (``inside``), or those whose nearest point it drives to straight within ``corridor``."""
     if inside:
         return inside
     point = Point(xy)
@@ -102,7 +99,12 @@ def _entry(pieces: list[BaseGeometry], corridor: BaseGeometry, xy: tuple[float, 
 def _connected(region: BaseGeometry, corridor: BaseGeometry, start: tuple[float, float],
                goal: tuple[float, float]) -> bool:
     pieces = _components(region)
-    return bool(_entry(pieces, corridor, start) & _entry(pieces, corridor, goal))
+    # a point is covered exactly when it intersects; the _xy form makes no Point (profiled:
+    # the Points and covers() were half of a reset's certification), and one query per
+    # piece asks for both points (measured: a query costs mostly its call, 2 -> 1 a reset)
+    hits = [shapely.intersects_xy(g, (start[0], goal[0]), (start[1], goal[1])) for g in pieces]
+    at_start = _entry(pieces, corridor, start, {k for k, h in enumerate(hits) if h[0]})
+    return bool(at_start & _entry(pieces, corridor, goal, {k for k, h in enumerate(hits) if h[1]}))
 
 
 def _positions(mover: _Mover) -> np.ndarray:

@@ -59,7 +59,10 @@ _GAMMA = uint64(0x9E3779B97F4A7C15)
 
 def stream_seed(rng: np.random.Generator) -> np.uint64:
     """A new stream's state, one 64-bit draw from ``rng`` (a robot's generator)."""
-    return rng.integers(0, 2 ** 64, dtype=np.uint64)
+    # the bit generator's raw word: the number ``rng.integers(0, 2 ** 64, dtype=np.uint64)``
+    # gives (a full-range draw is one raw word), for a quarter of the time (measured: a
+    # reset's seed 1.4 -> 0.3 us)
+    return np.uint64(rng.bit_generator.random_raw())
 
 
 @njit(cache=True, inline="always")
