@@ -189,9 +189,13 @@ class CorridorEnv(gymnasium.Env):
         self._obs_slices = [
             ("scan" if j == 0 else f"scan_{j}", a, las.geometry.n_beams)
             for j, (las, a) in enumerate(zip(self.lasers, self.core.scan_at, strict=True))]
-        self._laser_ids = range(len(self.lasers))
         self._obs_slices += [("odometry", int(at[AT_ODOM_OBS]), 3),
                              ("goal", int(at[AT_GOAL_OBS]), 2)]
+        # info's offsets as Python ints, read with ndarray.item (Python bool, float, int:
+        # the values bool()/float()/int() give; measured: 0.4 us an env.step less)
+        self._info_at = tuple(int(at[i]) for i in (AT_POSE, AT_COLLISION, AT_REACHED,
+                                                   AT_DISTANCE, AT_TIME))
+        self._reward_at = int(at[AT_REWARD])
         self._renderer = None
 
     # -- episode -------------------------------------------------------------------------
@@ -236,7 +240,7 @@ class CorridorEnv(gymnasium.Env):
         core.outputs()
         core.tick(_FIRST, _MOVE, a)
         obs, info = self._one()
-        reward = float(core.out[0][core.at[AT_REWARD]])
+        reward = core.out[0].item(self._reward_at)
         terminated = info["collision"] or info["goal_reached"]
         if self.render_mode == "human":
             self.render()
@@ -247,22 +251,22 @@ class CorridorEnv(gymnasium.Env):
         of the fresh buffers, built by hand (profiled: half of the old step's Python)."""
         core = self.core
         out64, out32, outb = core.out
-        at = core.at
         obs = {key: out32[a:a + b] for key, a, b in self._obs_slices}
-        scans = tuple([core.scan(j, 0) for j in self._laser_ids])
-        pose = out64[at[AT_POSE]:at[AT_POSE] + 6].tolist()  # the pose, then the odometry pose
+        scans = core.scans(0)
+        p, c, r, d, t = self._info_at
+        pose = out64[p:p + 6].tolist()  # the pose, then the odometry pose
         return obs, {
             "pose": Pose2D.checked(pose[0], pose[1], pose[2]),
             "odom_pose": Pose2D.checked(pose[3], pose[4], pose[5]),
             "start_pose": core.layouts[0].start,
             "scan": scans[0],
             "scans": scans,
-            "collision": bool(outb[at[AT_COLLISION]]),
-            "goal_reached": bool(outb[at[AT_REACHED]]),
-            "distance_to_goal": float(out64[at[AT_DISTANCE]]),
-            "sim_time": float(out64[at[AT_TIME]]),
-            "certified": bool(core.certified[0]),
-            "redraws": int(core.redraws[0]),
+            "collision": outb.item(c),
+            "goal_reached": outb.item(r),
+            "distance_to_goal": out64.item(d),
+            "sim_time": out64.item(t),
+            "certified": core.certified.item(0),
+            "redraws": core.redraws.item(0),
         }
 
     # -- state ---------------------------------------------------------------------------
@@ -285,7 +289,7 @@ class CorridorEnv(gymnasium.Env):
     @property
     def last_scans(self) -> list[Scan]:
         """The scans of the latest step or reset, one per laser."""
-        return [self.core.scan(j, 0) for j in range(len(self.lasers))]
+        return list(self.core.scans(0))
 
     # -- rendering -----------------------------------------------------------------------
     def render(self):

@@ -192,14 +192,18 @@ def drive(rows: NDArray[np.int64], x: NDArray[np.float64], y: NDArray[np.float64
            np.empty_like(movers_from))
 
 
+_NO_CENTRES = np.zeros((0, 2))  # no movers: shared empty inputs (read only by `_touches`)
+_NO_HALVES = np.zeros(0)
+
+
 def box_touches(grid: SegmentGrid, cx: float, cy: float, theta: float, half_length: float,
                 half_width: float, movers: NDArray[np.float64] | None = None,
                 half: NDArray[np.float64] | None = None) -> bool:
     """True when the box (centre (cx, cy) [m], heading ``theta`` [rad], half sizes [m])
     meets a segment of ``grid`` or a mover square (centres ``movers`` (K, 2), half sides
     ``half``)."""
-    mv = np.zeros((0, 2)) if movers is None else np.ascontiguousarray(movers, dtype=np.float64)
-    hf = np.zeros(0) if half is None else np.ascontiguousarray(half, dtype=np.float64)
+    mv = _NO_CENTRES if movers is None else np.ascontiguousarray(movers, dtype=np.float64)
+    hf = _NO_HALVES if half is None else np.ascontiguousarray(half, dtype=np.float64)
     return bool(_touches(cx, cy, theta, half_length, half_width, grid.x0, grid.y0, grid.cell,
                          grid.nx, grid.ny, grid.cell_start, grid.cell_items, grid.segments, mv,
                          hf, 0, mv.shape[0]))
