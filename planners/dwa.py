@@ -212,7 +212,8 @@ class DwaParams(WavefrontParams):
     limits). ``samples``: wheel speeds per wheel in the window. ``horizon`` [s]; after
     it the robot is taken to stand at the arc's end until ``people_horizon`` [s], so it
     does not stop where a person will walk.
-    ``max_reverse`` [m/s]: the fastest backward speed. ``people_margin`` [m]: the gap
+    ``max_reverse`` [m/s]: the fastest backward speed (0 when no scanner faces backward:
+    the robot does not reverse into what it cannot see). ``people_margin`` [m]: the gap
     kept to a predicted person. ``reach`` [m]: remembered wall cells this near are
     obstacle points too. ``max_blocked`` [calls]: calls in a row without an admissible
     pair before ``stuck``."""
@@ -278,6 +279,9 @@ class DwaPlanner(WavefrontPlanner):
         self._blocked = 0
         self._unexplained = np.zeros((0, 2))
         self._memory = np.zeros((0, 2))  # settled returns [m], world frame
+        # no scanner facing backward: what lies behind is unseen, so no reversing into it
+        self._max_reverse = p.max_reverse if any(math.cos(m.theta) < 0.0 for m in p.laser_mounts) \
+            else 0.0
 
     def _reset(self) -> None:
         super()._reset()
@@ -327,7 +331,7 @@ class DwaPlanner(WavefrontPlanner):
                             p.samples) for w in self._wheels]
         left, right = (a.ravel() for a in np.meshgrid(*axes))
         v = 0.5 * (left + right)
-        keep = (v <= p.max_speed + 1e-9) & (v >= -p.max_reverse - 1e-9)
+        keep = (v <= p.max_speed + 1e-9) & (v >= -self._max_reverse - 1e-9)
         if not keep.any():  # above the speed cap: the slowest pairs of the window
             keep = v <= v.min() + 1e-9
         return np.ascontiguousarray(left[keep]), np.ascontiguousarray(right[keep])
@@ -482,7 +486,10 @@ class DwaPlanner(WavefrontPlanner):
         here = self._nav_here(pose)
         run = max(p.max_speed * p.horizon, 1e-9)
         nav = r[:, _NAV_MIN]
-        progress = np.where(np.isfinite(nav) & math.isfinite(here), (here - nav) / run, 0.0)
+        if not math.isfinite(here) and np.isfinite(nav).any():
+            here = float(nav[np.isfinite(nav)].max())  # in the impassable band: the worst arc
+        with np.errstate(invalid="ignore"):
+            progress = np.where(np.isfinite(nav) & math.isfinite(here), (here - nav) / run, 0.0)
         tx, ty = self._target()
         ex, ey = tx - r[:, _END_X], ty - r[:, _END_Y]
         far = np.hypot(ex, ey) > 0.3
