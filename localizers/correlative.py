@@ -28,6 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from localizers.icp_core import first_in_cell
+
 __all__ = ["LikelihoodPyramid", "MatchResult", "Search", "likelihood_grid", "likelihood_pyramid",
            "max_pyramid", "thin_points"]
 
@@ -52,19 +54,10 @@ class MatchResult:
     runner_up: float
 
 
-@njit(cache=True)
 def thin_points(points: np.ndarray, cell: float) -> np.ndarray:
     """The first point of ``points`` (N, 2) in each ``cell`` [m] square, in input order
     (a voxel filter that keeps the scan's beam order)."""
-    n = points.shape[0]
-    keep = np.zeros(n, dtype=np.bool_)
-    seen = dict()
-    for i in range(n):
-        key = (int(math.floor(points[i, 0] / cell)), int(math.floor(points[i, 1] / cell)))
-        if key not in seen:
-            seen[key] = 1
-            keep[i] = True
-    return points[keep]
+    return points[first_in_cell(points, cell)]
 
 
 @njit(cache=True)

@@ -261,29 +261,31 @@ class OccupancyGrid:
         recent = self.flagged_at[window] > self.scans - self.moving_memory
         return (self.logodds[window] > 0.0) & recent
 
+    def _cells_of(self, points: NDArray[np.float64]
+                  ) -> tuple[NDArray[np.bool_], NDArray[np.int64], NDArray[np.int64]]:
+        """For world points (M, 2) [m]: whether each lies in the grid, and the rows and
+        columns of those that do."""
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        cols = np.floor((pts[:, 0] - self.origin[0]) / self.resolution).astype(np.int64)
+        rows = np.floor((pts[:, 1] - self.origin[1]) / self.resolution).astype(np.int64)
+        inside = (rows >= 0) & (rows < self.shape[0]) & (cols >= 0) & (cols < self.shape[1])
+        return inside, rows[inside], cols[inside]
+
     def settled_at(self, points: NDArray[np.float64], steps: int = 3) -> NDArray[np.bool_]:
         """Whether each world point (M, 2) [m] lies on a known wall cell or on one hit in
         at least ``steps`` steps since a beam last saw through it: something that has
         stood there a while (a walking person's cells are hit a step or two, then seen
         through or left behind). Points outside the grid are not settled."""
-        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-        cols = np.floor((pts[:, 0] - self.origin[0]) / self.resolution).astype(np.int64)
-        rows = np.floor((pts[:, 1] - self.origin[1]) / self.resolution).astype(np.int64)
-        inside = (rows >= 0) & (rows < self.shape[0]) & (cols >= 0) & (cols < self.shape[1])
-        out = np.zeros(len(pts), dtype=bool)
-        r, c = rows[inside], cols[inside]
+        inside, r, c = self._cells_of(points)
+        out = np.zeros(inside.size, dtype=bool)
         out[inside] = self.static[r, c] | (self.streak[r, c] >= steps)
         return out
 
     def occupied_at(self, points: NDArray[np.float64]) -> NDArray[np.bool_]:
         """Whether each world point (M, 2) [m] lies on an occupied cell (`occupied`);
         points outside the grid are not."""
-        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-        cols = np.floor((pts[:, 0] - self.origin[0]) / self.resolution).astype(np.int64)
-        rows = np.floor((pts[:, 1] - self.origin[1]) / self.resolution).astype(np.int64)
-        inside = (rows >= 0) & (rows < self.shape[0]) & (cols >= 0) & (cols < self.shape[1])
-        out = np.zeros(len(pts), dtype=bool)
-        r, c = rows[inside], cols[inside]
+        inside, r, c = self._cells_of(points)
+        out = np.zeros(inside.size, dtype=bool)
         out[inside] = self.static[r, c] | (self.logodds[r, c] > 0.0)
         return out
 
