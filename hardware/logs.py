@@ -464,18 +464,10 @@ def _parse_param(raw: bytes, source: str, line: int) -> Param:
     # Newer CARMEN loggers write ``PARAM name value ipc_stamp host logger_stamp`` (FR079,
     # MIT), older ones ``PARAM name value host logger_stamp`` (Intel, ACES): a numeric
     # token before the host after a value is the ipc stamp, not part of the value.
-    if len(value) >= 2 and _is_number(value[-1]):
+    if len(value) >= 2 and _is_float(value[-1]):
         value = value[:-1]
     return Param(tokens[1].decode(errors="replace"), b" ".join(value).decode(errors="replace"),
                  tokens[-2].decode(errors="replace"), logger)
-
-
-def _is_number(token: bytes) -> bool:
-    try:
-        float(token)
-    except ValueError:
-        return False
-    return True
 
 
 def parse_carmen(data: bytes | str, source: str = "<string>") -> CarmenLog:
