@@ -89,20 +89,32 @@ def _dda_axis(o, d, inv, c, lo, cell):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _origin_cell(ox, oy, x0, y0, cell, nx, ny):
+    """The origin (ox, oy) in cell units (gx, gy) and the index of its cell, -1 when it
+    lies outside the grid."""
+    inv_cell = 1.0 / cell
+    gx = (ox - x0) * inv_cell
+    gy = (oy - y0) * inv_cell
+    if not (0.0 <= gx < nx and 0.0 <= gy < ny):
+        return gx, gy, -1
+    return gx, gy, min(max(int(gy), 0), ny - 1) * nx + min(max(int(gx), 0), nx - 1)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _walk(ox, oy, dx, dy, best, best_i, x0, y0, cell, nx, ny, cell_start, cell_items,
-          cell_segs):
+          cell_segs, first_tested):
     """Nearest hit (distance, segment index) of one unit ray among the static segments
     closer than ``best`` (the nearest moving hit, index ``best_i``; -1 when none): the
-    grid walk."""
+    grid walk. ``first_tested``: the origin's cell (inside the grid) was tested already
+    (`scan_grid`), the walk goes on from there."""
     if cell_start[-1] == 0:
         return best, best_i
     inv_cell = 1.0 / cell
-    gx = (ox - x0) * inv_cell  # origin in cell units
-    gy = (oy - y0) * inv_cell
+    gx, gy, origin = _origin_cell(ox, oy, x0, y0, cell, nx, ny)
     inv_x = 1.0 / dx if dx != 0.0 else math.inf
     inv_y = 1.0 / dy if dy != 0.0 else math.inf
     t_out = best
-    if not (0.0 <= gx < nx and 0.0 <= gy < ny):
+    if origin < 0:
         # origin outside the grid: start where the ray enters the grid box
         t_in, t_out = _slab(ox, dx, inv_x, gx, x0, nx, cell, 0.0, t_out)
         t_in, t_out = _slab(oy, dy, inv_y, gy, y0, ny, cell, t_in, t_out)
@@ -114,10 +126,13 @@ def _walk(ox, oy, dx, dy, best, best_i, x0, y0, cell, nx, ny, cell_start, cell_i
     cy = min(max(int(gy), 0), ny - 1)
     step_x, t_max_x, t_delta_x = _dda_axis(ox, dx, inv_x, cx, x0, cell)
     step_y, t_max_y, t_delta_y = _dda_axis(oy, dy, inv_y, cy, y0, cell)
+    tested = first_tested
     while True:
-        c = cy * nx + cx
-        best, best_i = _nearest(ox, oy, dx, dy, cell_segs, cell_start[c], cell_start[c + 1],
-                                best, best_i, cell_items, 0)
+        if not tested:
+            c = cy * nx + cx
+            best, best_i = _nearest(ox, oy, dx, dy, cell_segs, cell_start[c],
+                                    cell_start[c + 1], best, best_i, cell_items, 0)
+        tested = False
         t_exit = min(t_max_x, t_max_y)
         if best <= t_exit or t_exit > t_out:
             break
@@ -144,44 +159,63 @@ def scan_grid(px, py, pc, ps, g, per_beam, beam_c, beam_s, a0, inv_inc, max_rang
     tested first: from one pose with evenly spaced beams (``inv_inc`` > 0, beams at
     a0 + b / inv_inc) by the angular sweep, each only against the beams in its sector
     (profiled: testing every person's edges against every beam was half of a university
-    scan), else against every beam; the nearest of them bounds the walk. Both give the
-    same bits (the same `_hit` on the same beams, in the same order). ``work`` (2, >= B):
-    space for the beams' world directions (the caller's, so no scan allocates)."""
+    scan), else against every beam; the nearest of them bounds the walk. From one pose,
+    the segments of the origin's cell, where every beam's walk begins, are tested against
+    all beams in one loop over the beams (it vectorises; profiled: a university scan
+    5.5 -> 4 us), and each beam walks on from there. Every way gives the same bits: each
+    beam meets the same `_hit` tests in the same order. ``work`` (2, >= B): space for the
+    beams' world directions (the caller's, so no scan allocates)."""
     n_beams = beam_c.shape[0]
     base = g * n_beams
-    swept = inv_inc > 0.0 and not per_beam
-    if swept:
-        best = out_range[base:base + n_beams]
-        best_i = out_index[base:base + n_beams]
+    best = out_range[base:base + n_beams]
+    best_i = out_index[base:base + n_beams]
+    if per_beam:  # every beam from a pose of its own
+        for b in range(n_beams):
+            p = base + b
+            c, s = pc[p], ps[p]
+            dx = beam_c[b] * c - beam_s[b] * s
+            dy = beam_s[b] * c + beam_c[b] * s
+            t, i = _nearest(px[p], py[p], dx, dy, moving, lo, hi, max_range, -1, _NO_IDS,
+                            n_static - lo)
+            t, i = _walk(px[p], py[p], dx, dy, t, i, x0, y0, cell, nx, ny, cell_start,
+                         cell_items, cell_segs, False)
+            best[b] = t if i >= 0 else math.inf
+            best_i[b] = i
+        return
+    ox, oy, c, s = px[g], py[g], pc[g], ps[g]
+    dxs = work[0, :n_beams]
+    dys = work[1, :n_beams]
+    for b in range(n_beams):
+        dxs[b] = beam_c[b] * c - beam_s[b] * s
+        dys[b] = beam_s[b] * c + beam_c[b] * s
+    if inv_inc > 0.0:
         best[:] = max_range
         best_i[:] = NO_SEGMENT
         if hi > lo:
-            c, s = pc[g], ps[g]
-            dxs = work[0, :n_beams]
-            dys = work[1, :n_beams]
-            for b in range(n_beams):
-                dxs[b] = beam_c[b] * c - beam_s[b] * s
-                dys[b] = beam_s[b] * c + beam_c[b] * s
             theta = math.atan2(s, c)
             for k in range(lo, hi):
-                _sweep_segment(px[g], py[g], theta, moving[k, 0], moving[k, 1], moving[k, 2],
+                _sweep_segment(ox, oy, theta, moving[k, 0], moving[k, 1], moving[k, 2],
                                moving[k, 3], dxs, dys, a0, inv_inc, best, best_i,
                                n_static + k - lo)
+    else:
+        for b in range(n_beams):
+            best[b], best_i[b] = _nearest(ox, oy, dxs[b], dys[b], moving, lo, hi, max_range,
+                                          -1, _NO_IDS, n_static - lo)
+    _, _, origin = _origin_cell(ox, oy, x0, y0, cell, nx, ny)
+    first = origin >= 0 and cell_start[-1] != 0
+    if first:
+        for k in range(cell_start[origin], cell_start[origin + 1]):
+            ax, ay = cell_segs[k, 0], cell_segs[k, 1]
+            ex, ey = cell_segs[k, 2], cell_segs[k, 3]
+            seg = cell_items[k]
+            for b in range(n_beams):
+                best[b], hit = _hit(ox, oy, dxs[b], dys[b], ax, ay, ex, ey, best[b])
+                best_i[b] = seg if hit else best_i[b]
     for b in range(n_beams):
-        r = base + b
-        p = r if per_beam else g
-        c, s = pc[p], ps[p]
-        dx = beam_c[b] * c - beam_s[b] * s
-        dy = beam_s[b] * c + beam_c[b] * s
-        if swept:
-            t, i = out_range[r], out_index[r]
-        else:
-            t, i = _nearest(px[p], py[p], dx, dy, moving, lo, hi, max_range, -1, _NO_IDS,
-                            n_static - lo)
-        t, i = _walk(px[p], py[p], dx, dy, t, i, x0, y0, cell, nx, ny, cell_start, cell_items,
-                     cell_segs)
-        out_range[r] = t if i >= 0 else math.inf
-        out_index[r] = i
+        t, i = _walk(ox, oy, dxs[b], dys[b], best[b], best_i[b], x0, y0, cell, nx, ny,
+                     cell_start, cell_items, cell_segs, first)
+        best[b] = t if i >= 0 else math.inf
+        best_i[b] = i
 
 
 def _cast_all_source(px, py, pc, ps, beam_c, beam_s, per_beam, max_range, n_static, x0, y0,

@@ -1,5 +1,5 @@
 """The speed kernels give exact results: the angular-sweep ray cast equals the grid walk bit
-for bit, a scan is the same alone and in a batch of robots with their own people, the
+for bit, a scan from one pose equals its beams walking the grid one by one, a scan is the same alone and in a batch of robots with their own people, the
 quantizer equals the sensor model's formula, and a vector-env robot sees what the single env
 sees."""
 
@@ -66,6 +66,32 @@ def grid_and_sweep(world, laser, poses):
     _sweep(*args, a0, inv_inc, laser.cast_range, g.point_direction, world.moving_pd, lo, hi,
            sweep_r, sweep_i)
     return grid_r, grid_i, sweep_r, sweep_i
+
+
+@pytest.mark.parametrize("name", scenarios.available())
+def test_a_scan_from_one_pose_equals_each_beam_walking_alone(name):
+    # from one pose the origin's cell meets every beam in one loop, then each beam walks on;
+    # given a pose per beam (the same one), every beam walks the whole way by itself
+    rng = np.random.default_rng(abs(hash(name)) % 2**32)
+    world = World(scenarios.load(name).sample(np.random.default_rng(2)))
+    laser = SimulatedLMS200()
+    poses = sample_poses(world, rng, 30)
+    n, b = len(poses), laser.config.n_beams
+    g = world.grid
+    lo, hi = all_movers(n, world.moving_pd)
+    results = []
+    for per_beam in (False, True):
+        rep = b if per_beam else 1
+        xy_c_s = [np.repeat(v, rep) for v in (poses[:, 0], poses[:, 1], np.cos(poses[:, 2]),
+                                               np.sin(poses[:, 2]))]
+        r, i = np.empty(n * b), np.empty(n * b, dtype=np.int64)
+        _cast_all(*xy_c_s, laser.beam_cos, laser.beam_sin, per_beam, laser.cast_range,
+                  g.segments.shape[0], g.x0, g.y0, g.cell, g.nx, g.ny, g.cell_start,
+                  g.cell_items, g.cell_segments, world.moving_pd, lo, hi, r, i, 0.0, 0.0)
+        results.append((r, i))
+    assert np.isfinite(results[0][0]).any()
+    np.testing.assert_array_equal(results[0][0], results[1][0])
+    np.testing.assert_array_equal(results[0][1], results[1][1])
 
 
 @pytest.mark.parametrize("name", scenarios.available())
