@@ -192,7 +192,7 @@ def scan_grid(px, py, pc, ps, g, per_beam, beam_c, beam_s, a0, inv_inc, max_rang
         best[:] = max_range
         best_i[:] = NO_SEGMENT
         if hi > lo:
-            theta = math.atan2(s, c)
+            theta = _atan2(s, c)
             for k in range(lo, hi):
                 _sweep_segment(ox, oy, theta, moving[k, 0], moving[k, 1], moving[k, 2],
                                moving[k, 3], dxs, dys, a0, inv_inc, best, best_i,
@@ -239,12 +239,37 @@ _SECTOR_GUARD = 0.01  # [rad] a segment subtending within this of a half turn: t
 SWEEP_SEGMENTS_PER_BEAM = 0.75  # the sweep beats the grid below this many segments per beam
 
 
+_ANGLE_ERROR = 1e-4  # [rad] > the error of a sector's ends from `_atan2` (2 x 2e-5)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _atan2(y, x):
+    """atan2(y, x) within 2e-5 rad (Abramowitz & Stegun 4.4.47 on the octant; measured
+    1.15e-5), for the sweep's sectors only: a sector widened by `_ANGLE_ERROR` holds every beam the exact
+    one holds, and the hits are tested exactly, so the results do not change. Profiled:
+    libm's atan2 was most of the sweep of a person's four edges."""
+    ax, ay = abs(x), abs(y)
+    hi = max(ax, ay)
+    if hi == 0.0:
+        return 0.0
+    q = min(ax, ay) / hi
+    q2 = q * q
+    r = ((((0.0208351 * q2 - 0.0851330) * q2 + 0.1801410) * q2 - 0.3302995) * q2
+         + 0.9998660) * q
+    if ay > ax:
+        r = 0.5 * math.pi - r
+    if x < 0.0:
+        r = math.pi - r
+    return -r if y < 0.0 else r
+
+
 @njit(cache=True, error_model="numpy", inline="always")
 def _beam_span(start, width, a0, inv_inc, n_beams):
     """Indices (lo, hi) of the beams at angles a0 + b inc within [start, start + width]
-    [rad], widened by one beam each side (round-off guard), clipped to the beams."""
-    lo = max(int(math.floor((start - a0) * inv_inc)) - 1, 0)
-    hi = min(int(math.ceil((start + width - a0) * inv_inc)) + 1, n_beams - 1)
+    [rad] (`_atan2`'s ends, widened by `_ANGLE_ERROR`), widened by one beam each side
+    (round-off guard), clipped to the beams."""
+    lo = max(int(math.floor((start - _ANGLE_ERROR - a0) * inv_inc)) - 1, 0)
+    hi = min(int(math.ceil((start + width + _ANGLE_ERROR - a0) * inv_inc)) + 1, n_beams - 1)
     return lo, hi
 
 
@@ -255,8 +280,8 @@ def _sweep_segment(ox, oy, theta, ax, ay, ex, ey, dxs, dys, a0, inv_inc, best, b
     n_beams = dxs.shape[0]
     ux, uy = ax - ox, ay - oy
     vx, vy = ux + ex, uy + ey
-    alpha = math.atan2(uy, ux) - theta
-    delta = math.atan2(vy, vx) - theta - alpha
+    alpha = _atan2(uy, ux) - theta
+    delta = _atan2(vy, vx) - theta - alpha
     delta = delta - 2.0 * math.pi if delta > math.pi else delta
     delta = delta + 2.0 * math.pi if delta <= -math.pi else delta
     start = alpha if delta >= 0.0 else alpha + delta
@@ -264,16 +289,15 @@ def _sweep_segment(ox, oy, theta, ax, ay, ex, ey, dxs, dys, a0, inv_inc, best, b
     start = start - 2.0 * math.pi if start > math.pi else start
     start = start + 2.0 * math.pi if start <= -math.pi else start
     if width > math.pi - _SECTOR_GUARD or min(ux * ux + uy * uy, vx * vx + vy * vy) < 1e-18:
-        spans = ((0, n_beams - 1), (0, -1))  # origin on or near the segment's line
-    else:  # the sector, and its copy one turn lower (a sector may straddle +/- pi)
+        spans = ((0, n_beams - 1), (0, -1), (0, -1))  # origin on or near the segment's line
+    else:  # the sector and its copies a turn lower and higher (it may straddle +/- pi)
         spans = (_beam_span(start, width, a0, inv_inc, n_beams),
-                 _beam_span(start - 2.0 * math.pi, width, a0, inv_inc, n_beams))
+                 _beam_span(start - 2.0 * math.pi, width, a0, inv_inc, n_beams),
+                 _beam_span(start + 2.0 * math.pi, width, a0, inv_inc, n_beams))
     for lo, hi in spans:
-        for b in range(lo, hi + 1):
-            t, hit = _hit(ox, oy, dxs[b], dys[b], ax, ay, ex, ey, best[b])
-            if hit:
-                best[b] = t
-                best_i[b] = seg_id
+        for b in range(lo, hi + 1):  # branch-free: it vectorises
+            best[b], hit = _hit(ox, oy, dxs[b], dys[b], ax, ay, ex, ey, best[b])
+            best_i[b] = seg_id if hit else best_i[b]
 
 
 @njit(cache=True, error_model="numpy")
@@ -286,7 +310,7 @@ def scan_sweep(ox, oy, c, s, beam_c, beam_s, a0, inv_inc, max_range, segs, movin
     n_static = segs.shape[0]
     dxs = work[0, :n_beams]
     dys = work[1, :n_beams]
-    theta = math.atan2(s, c)
+    theta = _atan2(s, c)
     for b in range(n_beams):  # as in `scan_grid`
         dxs[b] = beam_c[b] * c - beam_s[b] * s
         dys[b] = beam_s[b] * c + beam_c[b] * s
