@@ -244,7 +244,7 @@ class ICPLocalizer(Localizer):
         robot = self._pose if odom is None else self._pose.compose(odom)
         predicted = robot.compose(p.laser_mount)  # the sensor's predicted pose
         prior = self._prior(None if odom is None else sensor_motion(odom, p.laser_mount))
-        x, h_data, matched, iterations, residual = icp_solve(
+        x, _, matched, iterations, residual, values, vectors = icp_solve(
             points, self._ref, self._nrm, *self._grid, predicted.as_array(),
             predicted.as_array(), prior, p.gate_start_m, p.gate_end_m, p.gate_decay,
             p.kernel_m, p.sigma_m, p.max_iterations, p.tol_m, p.tol_rad, p.min_information)
@@ -258,7 +258,7 @@ class ICPLocalizer(Localizer):
                                             f"(need {p.min_matched_fraction:.0%})", info=info)
         sensor = Pose2D.from_array(x)
         pose = sensor.compose(p.laser_mount.inverse())
-        unobservable = self._unobservable(h_data, pose.theta)
+        unobservable = self._unobservable(values, vectors, pose.theta)
         self._failures = 0
         moved = sensor.relative_to(self._keyframe_pose)
         if (math.hypot(moved.x, moved.y) >= p.keyframe_distance_m
@@ -266,11 +266,12 @@ class ICPLocalizer(Localizer):
             self._insert(points, sensor)
         return Estimate(pose=pose, unobservable=unobservable, info=info)
 
-    def _unobservable(self, h_data: np.ndarray, theta: float) -> tuple[str, ...]:
-        """Robot-frame axes (robot heading ``theta`` [rad]) dominating the eigenvectors of
-        the scan information ``h_data`` (world frame) below ``min_information``: the
-        directions `icp_solve` took from the odometry prediction."""
-        values, vectors = np.linalg.eigh(h_data)
+    def _unobservable(self, values: np.ndarray, vectors: np.ndarray,
+                      theta: float) -> tuple[str, ...]:
+        """Robot-frame axes (robot heading ``theta`` [rad]) dominating the eigenvectors
+        ``vectors`` (columns, world frame) of the scan information whose eigenvalues
+        ``values`` are below ``min_information``: the directions `icp_solve` took from the
+        odometry prediction."""
         weak = vectors[:, values < self.params.min_information]
         c, s = math.cos(theta), math.sin(theta)
         robot = np.vstack([c * weak[0] + s * weak[1], -s * weak[0] + c * weak[1], weak[2]])

@@ -155,12 +155,18 @@ def build_grid(points: np.ndarray, cell: float) -> tuple[np.ndarray, np.ndarray,
         ix = min(int((points[k, 0] - min_x) / cell), nx - 1)
         iy = min(int((points[k, 1] - min_y) / cell), ny - 1)
         ids[k] = ix * ny + iy
-    order = np.argsort(ids, kind="mergesort")
-    start = np.zeros(nx * ny + 1, dtype=np.int64)
+    # a counting sort (stable: a cell's points in input order); int32 halves the memory
+    # the neighbour queries read
+    start = np.zeros(nx * ny + 1, dtype=np.int32)
     for k in range(m):
-        start[ids[k] + 1] += 1
-    for c in range(nx * ny):
-        start[c + 1] += start[c]
+        start[ids[k]] += 1
+    for c in range(1, nx * ny):
+        start[c] += start[c - 1]  # now the end of each cell
+    start[nx * ny] = m
+    order = np.empty(m, dtype=np.int64)
+    for k in range(m - 1, -1, -1):
+        start[ids[k]] -= 1  # the cell's last free place, filled from its end
+        order[start[ids[k]]] = k
     meta = np.array([min_x, min_y, cell, float(nx), float(ny)])
     return meta, start, order
 
@@ -172,50 +178,65 @@ def _reach(meta: np.ndarray, radius: float) -> int:
 
 
 @njit(cache=True)
-def _nearest(qx: float, qy: float, ref: np.ndarray, meta: np.ndarray, start: np.ndarray,
-             order: np.ndarray, reach: int) -> tuple[int, float]:
-    """Index of the nearest reference point among the cells up to ``reach`` either side
-    of the one holding (qx, qy) and its squared distance (-1, inf when none).
+def _nearest(qx: float, qy: float, ordered: np.ndarray, meta: np.ndarray, start: np.ndarray,
+             reach: int, limit2: float = np.inf, hint_k: int = -1, hint_ix: int = 0,
+             hint_iy: int = 0) -> tuple[int, float, int, int]:
+    """The nearest of the reference points ``ordered`` (``ref[order]``: a grid's points
+    in cell order, so that a cell's points lie together in memory) among the cells up to
+    ``reach`` either side of the one holding (qx, qy): its place ``k`` in ``ordered``
+    (the point is ``ref[order[k]]``), squared distance and cell column and row (-1, inf,
+    0, 0 when none).
+    Of equally near points the first in ``ordered`` wins, which is the result of
+    scanning every cell in (column, row, point) order.
 
-    The cells are searched in rings of growing Chebyshev distance from the query's cell,
-    stopping once the best distance is within the next ring's nearest possible one; the
-    result is that of scanning every cell in (column, row, point) order: of equally near
-    points, the first in that order."""
+    Exact with less work: the cells are searched in rings of growing Chebyshev distance
+    from the query's cell, stopping once the best distance is within the next ring's
+    nearest possible one, and a cell whose box lies farther than the best point so far
+    (or than ``sqrt(limit2)``, beyond which the caller wants no point: then the result
+    may be none, or any point beyond it) is skipped. ``hint_k`` in the cell ``hint_ix``,
+    ``hint_iy`` (e.g. the previous ICP iteration's match; -1: none) seeds the best point
+    when that cell is within reach, so the skipping starts at once."""
     min_x, min_y, cell = meta[0], meta[1], meta[2]
     nx, ny = int(meta[3]), int(meta[4])
     fx = (qx - min_x) / cell
     fy = (qy - min_y) / cell
-    best = -1
-    best_d2 = np.inf
-    best_c = -1
     best_k = -1
+    best_d2 = np.inf
+    best_ix = 0
+    best_iy = 0
     if fx < -reach or fy < -reach or fx >= nx + reach or fy >= ny + reach:
-        return best, best_d2
+        return best_k, best_d2, best_ix, best_iy
     cx = int(math.floor(fx))
     cy = int(math.floor(fy))
+    if hint_k >= 0 and abs(hint_ix - cx) <= reach and abs(hint_iy - cy) <= reach:
+        dx = ordered[hint_k, 0] - qx
+        dy = ordered[hint_k, 1] - qy
+        best_k, best_d2, best_ix, best_iy = hint_k, dx * dx + dy * dy, hint_ix, hint_iy
     for ring in range(reach + 1):
-        if best >= 0 and best_d2 < ((ring - 1) * cell) ** 2:
+        if ring >= 2 and best_k >= 0 and best_d2 < ((ring - 1) * cell) ** 2:
             break  # every cell of this ring is at least (ring - 1) cells away
         for ix in range(max(cx - ring, 0), min(cx + ring + 1, nx)):
             edge_x = ix == cx - ring or ix == cx + ring
+            gap_x = max(ix - fx, fx - (ix + 1), 0.0) * cell
             iy = cy - ring
             while iy <= cy + ring:
                 if 0 <= iy < ny:
-                    c = ix * ny + iy
-                    for k in range(start[c], start[c + 1]):
-                        j = order[k]
-                        dx = ref[j, 0] - qx
-                        dy = ref[j, 1] - qy
-                        d2 = dx * dx + dy * dy
-                        if d2 < best_d2 or (d2 == best_d2 and (c < best_c or (
-                                c == best_c and k < best_k))):
-                            best_d2 = d2
-                            best = j
-                            best_c = c
-                            best_k = k
+                    gap_y = max(iy - fy, fy - (iy + 1), 0.0) * cell
+                    # the skip's margin, far above rounding, keeps it exact
+                    if gap_x * gap_x + gap_y * gap_y <= (1.0 + 1e-9) * min(best_d2, limit2):
+                        c = ix * ny + iy
+                        for k in range(start[c], start[c + 1]):
+                            dx = ordered[k, 0] - qx
+                            dy = ordered[k, 1] - qy
+                            d2 = dx * dx + dy * dy
+                            if d2 < best_d2 or (d2 == best_d2 and k < best_k):
+                                best_d2 = d2
+                                best_k = k
+                                best_ix = ix
+                                best_iy = iy
                 # interior columns hold only this ring's first and last rows
                 iy += 1 if edge_x or iy == cy + ring else 2 * ring
-    return best, best_d2
+    return best_k, best_d2, best_ix, best_iy
 
 
 @njit(cache=True)
@@ -224,9 +245,10 @@ def nearest_distances(points: np.ndarray, ref: np.ndarray, meta: np.ndarray, sta
     """Distance [m] from each point to its nearest reference point, exact up to ``radius``
     [m] (farther: a larger value or inf)."""
     reach = _reach(meta, radius)
+    ordered = ref[order]
     out = np.empty(points.shape[0])
     for i in range(points.shape[0]):
-        _, d2 = _nearest(points[i, 0], points[i, 1], ref, meta, start, order, reach)
+        _, d2, _, _ = _nearest(points[i, 0], points[i, 1], ordered, meta, start, reach)
         out[i] = math.sqrt(d2)
     return out
 
@@ -237,7 +259,7 @@ def icp_solve(src: np.ndarray, ref: np.ndarray, nrm: np.ndarray, meta: np.ndarra
               prior_info: np.ndarray, gate_start: float, gate_end: float, gate_decay: float,
               kernel_m: float, sigma_m: float, max_iterations: int, tol_m: float,
               tol_rad: float, min_information: float,
-              ) -> tuple[np.ndarray, np.ndarray, int, int, float]:
+              ) -> tuple[np.ndarray, np.ndarray, int, int, float, np.ndarray, np.ndarray]:
     """Robust point-to-line Gauss-Newton from ``x0``; see the module docstring.
 
     The correspondence gate shrinks from ``gate_start`` to ``gate_end`` [m] by the factor
@@ -247,16 +269,23 @@ def icp_solve(src: np.ndarray, ref: np.ndarray, nrm: np.ndarray, meta: np.ndarra
     eigenvalue is below ``min_information`` (e.g. a corridor's length, where only noise
     in the normals says anything) the pose is pinned to ``prior_mean``, and the other
     directions are solved given it; 0 turns this off. Returns ``(x, H_data, n_matched,
-    iterations, mean_abs_residual)``; ``H_data`` is the information of the scan term
-    alone (3 x 3).
+    iterations, mean_abs_residual, values, vectors)``; ``H_data`` is the information of
+    the scan term alone (3 x 3), ``values`` (3,) and ``vectors`` (3 x 3, columns) its
+    eigendecomposition (`np.linalg.eigh`; zeros when ``min_information`` is 0).
     """
     x = x0.copy()
     gate = gate_start
     h_data = np.zeros((3, 3))
+    values = np.zeros(3)
+    vectors = np.zeros((3, 3))
     matched = 0
     mean_abs = np.inf
     inv_s2 = 1.0 / (sigma_m * sigma_m)
     iterations = 0
+    ordered = ref[order]  # the reference in cell order (see `_nearest`)
+    normals = nrm[order]
+    hint = np.full((src.shape[0], 3), -1, dtype=np.int64)  # each point's last match:
+    # place, cell column and row (see `_nearest`)
     while iterations < max_iterations:
         iterations += 1
         c = math.cos(x[2])
@@ -272,14 +301,16 @@ def icp_solve(src: np.ndarray, ref: np.ndarray, nrm: np.ndarray, meta: np.ndarra
             py = s * src[i, 0] + c * src[i, 1]
             qx = px + x[0]
             qy = py + x[1]
-            j, d2 = _nearest(qx, qy, ref, meta, start, order, reach)
-            if j < 0 or d2 > gate2:
+            k, d2, hint[i, 1], hint[i, 2] = _nearest(qx, qy, ordered, meta, start, reach,
+                                                     gate2, hint[i, 0], hint[i, 1], hint[i, 2])
+            hint[i, 0] = k
+            if k < 0 or d2 > gate2:
                 continue
-            n0 = nrm[j, 0]
-            n1 = nrm[j, 1]
-            if n0 * (x[0] - ref[j, 0]) + n1 * (x[1] - ref[j, 1]) <= 0.0:
+            n0 = normals[k, 0]
+            n1 = normals[k, 1]
+            if n0 * (x[0] - ordered[k, 0]) + n1 * (x[1] - ordered[k, 1]) <= 0.0:
                 continue  # the surface faces away from the sensor: seen from its other side
-            r = n0 * (qx - ref[j, 0]) + n1 * (qy - ref[j, 1])
+            r = n0 * (qx - ordered[k, 0]) + n1 * (qy - ordered[k, 1])
             u = r / kernel_m
             w = inv_s2 / (1.0 + u * u)
             j0 = n0
@@ -322,7 +353,7 @@ def icp_solve(src: np.ndarray, ref: np.ndarray, nrm: np.ndarray, meta: np.ndarra
         if at_end and math.hypot(step[0], step[1]) < tol_m and abs(step[2]) < tol_rad:
             break
     x[2] = math.atan2(math.sin(x[2]), math.cos(x[2]))
-    return x, h_data, matched, iterations, mean_abs
+    return x, h_data, matched, iterations, mean_abs, values, vectors
 
 
 @njit(cache=True)

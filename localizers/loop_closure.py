@@ -188,7 +188,7 @@ class LoopJob:
         s = self._settings
         ref, nrm = self._submap
         src = self._scan
-        x, h, matched, _, residual = icp_solve(
+        x, h, matched, _, residual, _, _ = icp_solve(
             src, ref, nrm, *build_grid(ref, GRID_CELL_OF_GATE * s.gate_end_m), guess, guess,
             np.zeros((3, 3)),
             s.gate_m, s.gate_end_m, s.gate_decay, s.kernel_m, s.sigma_m, s.max_iterations,

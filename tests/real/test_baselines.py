@@ -247,6 +247,9 @@ def test_a_thinned_reference_keeps_the_newest_point_per_cell(ray_cast, room):
 
 
 def test_ring_search_finds_the_first_of_the_nearest_points_as_a_full_scan_would():
+    """Whatever the seed (any point of the reference) and with a limit, the pruned ring
+    search returns the full scan's answer: the first of the nearest points in (column,
+    row, point) order; with a limit, that answer whenever it lies within the limit."""
     rng = np.random.default_rng(3)
 
     def scan_all(q, ref, meta, start, order, reach):
@@ -260,14 +263,31 @@ def test_ring_search_finds_the_first_of_the_nearest_points_as_a_full_scan_would(
                     d2 = float(np.sum((ref[j] - q) ** 2))
                     if d2 < best_d2:
                         best, best_d2 = j, d2
-        return best
+        return best, best_d2
 
     for _ in range(12):
         ref = rng.normal(size=(int(rng.integers(5, 300)), 2)) * rng.uniform(0.2, 4.0)
         ref = np.vstack([np.round(ref, 1), ref[:8]])  # exact duplicates and ties
         meta, start, order = build_grid(ref, float(rng.uniform(0.05, 0.4)))
+        ordered = ref[order]
+        place = np.argsort(order)  # where each point of ref lies in ordered
+        min_x, min_y, cell = meta[:3]
         for q in rng.normal(size=(150, 2)) * 5:
             for gate in (0.1, 0.6, 2.0):
                 reach = _reach(meta, gate)
-                found, _ = _nearest(q[0], q[1], ref, meta, start, order, reach)
-                assert found == scan_all(q, ref, meta, start, order, reach)
+                want, want_d2 = scan_all(q, ref, meta, start, order, reach)
+                k, d2, ix, iy = _nearest(q[0], q[1], ordered, meta, start, reach)
+                assert (order[k] if k >= 0 else -1) == want and d2 == want_d2
+                if k >= 0:  # the cell returned is the point's
+                    assert (ix, iy) == (int((ordered[k, 0] - min_x) / cell),
+                                        int((ordered[k, 1] - min_y) / cell))
+                j = int(rng.integers(ref.shape[0]))  # any point as the seed
+                seed = (place[j], int((ref[j, 0] - min_x) / cell),
+                        int((ref[j, 1] - min_y) / cell))
+                k, d2, _, _ = _nearest(q[0], q[1], ordered, meta, start, reach, np.inf, *seed)
+                assert (order[k] if k >= 0 else -1) == want
+                k, d2, _, _ = _nearest(q[0], q[1], ordered, meta, start, reach, gate**2, *seed)
+                if want_d2 <= gate**2:
+                    assert order[k] == want and d2 == want_d2
+                else:
+                    assert k < 0 or d2 > gate**2
