@@ -50,7 +50,6 @@ from typing import ClassVar
 import numba
 import numpy as np
 from numpy.typing import NDArray
-from scipy.special import chdtri
 
 from corridor_env.config import require_in, require_non_negative, require_positive, require_range
 from corridor_env.geometry import Pose2D, Scan, wrap_angle
@@ -326,7 +325,9 @@ class WallDistanceLocalizer(ProfiledLocalizer):
         self._sensor = pose.compose(self.params.laser_mount)
         self._covariance = np.zeros((3, 3))
         self._noise = NoiseScale(self.params.noise_window)
-        walls = self.find_walls(scan, self._sensor.theta)
+        self._axes: float | None = None  # the corridors' axes, mod 90 deg (`_fused_walls`)
+        fusing = self.params.use_odometry and self.params.fuse
+        walls = (self._fused_walls if fusing else self.find_walls)(scan, self._sensor.theta)
         self._keyframe(walls)
         here = (self._sensor.x, self._sensor.y)
         # the map coordinate of each wall seen, with its count of inconsistent scans
@@ -504,6 +505,40 @@ class WallDistanceLocalizer(ProfiledLocalizer):
         rel = pts[span] - centre
         return pts[span][np.abs(u[0] * rel[:, 1] - u[1] * rel[:, 0]) < tolerance]
 
+    def _fused_walls(self, scan: Scan, heading: float) -> dict[str, Wall]:
+        """The fused profile's walls, for a sensor ``heading`` [rad] in the map frame. The
+        thesis's map axes are the building's (5.2.1); a log's map frame is the odometry's
+        start frame, which need not be aligned with the building, and the estimate's
+        heading drifts from it. So the walls are sought for the heading relative to the
+        corridors' axes as the walls last found put them (``_axes``), and the side walls
+        found (the opposite wall without them) then give the axes. Until walls are first
+        found the axes are unknown: the search is tried at offsets of ``2 search_range``
+        up to 45 deg (each search covers ``search_range`` either side). Once the axes are
+        known, they are not searched for again: in a rectilinear building a wall found
+        20-40 deg off the axes is clutter (that search on every wall-less scan: ACES all
+        relations 0.236 -> 0.287 m)."""
+        p: WallDistanceParams = self.params
+        offsets = [0.0]
+        if self._axes is None:
+            step = 2.0 * p.search_range
+            offsets += [sign * k * step for k in range(1, int(0.25 * math.pi // step) + 1)
+                        for sign in (1.0, -1.0)]
+        axes = self._axes or 0.0
+        for offset in offsets:
+            relative = heading - axes - offset
+            walls = self.find_walls(scan, relative)
+            if not walls:
+                continue
+            sides = [w for c, w in walls.items() if c != "opposite"]
+            angles = ([w.angle for w in sides]
+                      or [float(_wrap_half(walls["opposite"].angle - _HALF_PI))])
+            if max(angles) - min(angles) <= p.slope_range:  # walls agreeing on the axes
+                psi = -float(np.average(angles, weights=[w.n_points for w in sides] or [1]))
+                assumed = float(wrap_angle(relative - _HALF_PI * round(relative / _HALF_PI)))
+                self._axes = float(_wrap_half(2.0 * (axes + offset + assumed - psi))) / 2.0
+            return walls
+        return {}
+
     # -- step 5: distances and the pose -------------------------------------------------
     def _axis_categories(self, walls: dict[str, Wall], heading: float) -> dict[int, str]:
         """The wall category seen along each world axis from the robot: 0 +x, 1 +y, 2 -x,
@@ -605,11 +640,13 @@ class WallDistanceLocalizer(ProfiledLocalizer):
         mount = p.laser_mount
         motion = sensor_motion(odom if odom is not None else Pose2D(), mount)
         predicted = self._sensor.compose(motion)
+        if odom is not None and p.fuse:
+            walls = self._fused_walls(scan, predicted.theta)
+            info: dict[str, object] = {"walls": {c: w.distance for c, w in walls.items()}}
+            return self._fused_update(walls, motion, odom, info)
         walls = self.find_walls(scan, predicted.theta)
         features = tuple(walls.values())
-        info: dict[str, object] = {"walls": {c: w.distance for c, w in walls.items()}}
-        if odom is not None and p.fuse:
-            return self._fused_update(walls, motion, odom, info)
+        info = {"walls": {c: w.distance for c, w in walls.items()}}
         if odom is not None:
             self._covariance = propagate(self._sensor, self._covariance, motion,
                                          odometry_covariance(motion, p))
@@ -653,28 +690,12 @@ class WallDistanceLocalizer(ProfiledLocalizer):
         info["axis_distances"] = distances
         prior = np.array([predicted.x, predicted.y, predicted.theta])
         rows = [i for i in range(3) if np.isfinite(z[i])]
-        if odom is not None and p.fuse:
-            h = np.eye(3)[rows]
-            innovation = z[rows] - prior[rows]
-            innovation[-1] = float(wrap_angle(innovation[-1]))
-            s_cov = h @ self._covariance @ h.T + np.diag(var[rows])
-            chi2 = float(innovation @ np.linalg.solve(s_cov, innovation))
-            info.update(chi2=chi2, dof=len(rows))
-            if chi2 > float(chdtri(len(rows), 1.0 - p.gate_probability)):
-                return self._carry(predicted, odom, f"wall distances inconsistent with "
-                                   f"odometry (chi2 {chi2:.1f} on {len(rows)} dof)",
-                                   features=features, info=info)
-            gain = self._covariance @ h.T @ np.linalg.inv(s_cov)
-            state = prior + gain @ innovation
-            cov = (np.eye(3) - gain @ h) @ self._covariance
-            self._covariance = 0.5 * (cov + cov.T)
-        else:
-            state = np.where(np.isfinite(z), z, prior)
-            cov = self._covariance.copy()
-            for i in rows:
-                cov[i, :] = cov[:, i] = 0.0
-                cov[i, i] = var[i]
-            self._covariance = cov
+        state = np.where(np.isfinite(z), z, prior)  # the fused profile returned above
+        cov = self._covariance.copy()
+        for i in rows:
+            cov[i, :] = cov[:, i] = 0.0
+            cov[i, i] = var[i]
+        self._covariance = cov
         sensor = Pose2D(state[0], state[1], state[2])
         self._sensor = sensor
         robot_axes = ("x", "y") if round(theta / _HALF_PI) % 2 == 0 else ("y", "x")

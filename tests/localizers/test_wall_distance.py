@@ -48,14 +48,37 @@ def test_after_the_l_turn_the_axes_swap():
 
 
 def test_walls_off_the_map_axes_are_reported_not_used():
-    # the pose says the robot is aligned with the map, but the walls it sees run at 45 deg
-    # to its heading: no wall fits the axis-aligned categories
+    # the thesis's axis assumption (the fused profile finds the axes, below): the pose says
+    # the robot is aligned with the map, but the walls it sees run at 45 deg to its
+    # heading: no wall fits the axis-aligned categories
     walls = corridor(length=20.0, width=2.4)
     actual = Pose2D(10.0, 0.0, math.radians(45.0))
     believed = Pose2D(10.0, 0.0, 0.0)
-    loc = localizers.make("wall_distance")
+    loc = localizers.make("wall_distance", fuse=False)
     loc.reset(cast(walls, actual), believed)
     odom = Pose2D(0.1, 0.0, 0.0)
     est = loc.update(cast(walls, actual.compose(odom)), odom)
     assert not est.ok and "wall" in est.reason
     assert est.pose.is_close(believed.compose(odom))
+
+
+def test_the_fused_profile_finds_a_building_turned_from_the_start_frame():
+    # a log's map frame is its start frame: here the corridor runs at 30 deg to it. The
+    # odometry misses a 1 cm sideways slip per step; the side walls see it
+    turn = math.radians(30.0)
+    c, s = math.cos(turn), math.sin(turn)
+    w = corridor(length=20.0, width=2.4)
+    walls = np.column_stack([c * w[:, 0] - s * w[:, 1], s * w[:, 0] + c * w[:, 1],
+                             c * w[:, 2] - s * w[:, 3], s * w[:, 2] + c * w[:, 3]])
+    start = Pose2D(0.0, 0.0, turn).compose(Pose2D(5.0, 0.0, 0.0))
+    step, odom = Pose2D(0.1, 0.01, 0.0), Pose2D(0.1, 0.0, 0.0)
+    rng = np.random.default_rng(3)
+    loc = localizers.make("wall_distance")
+    pose = start
+    loc.reset(cast(walls, pose, noise=0.002, rng=rng), pose)
+    for _ in range(10):
+        pose = pose.compose(step)
+        est = loc.update(cast(walls, pose, noise=0.002, rng=rng), odom)
+        assert est.ok, est.reason
+    odometry_error = start.compose(Pose2D(1.0, 0.0, 0.0)).distance_to(pose)  # 0.1 m
+    assert est.pose.distance_to(pose) < 0.5 * odometry_error
