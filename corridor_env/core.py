@@ -41,7 +41,7 @@ from corridor_env.odometry import WheelErrors, wrap
 from corridor_env.physics import box_touches
 from corridor_env.raycast import SegmentGrid
 from corridor_env.scenarios import Layout, Scenario
-from corridor_env.world import World
+from corridor_env.world import W_END, World
 
 __all__ = ["Core", "Outputs", "POSITION_BOUND", "START_TRIES", "BLOCK"]
 
@@ -55,6 +55,8 @@ _ZERO_TO_GOAL = (0.0,) * (t.GOAL - t.VEL)  # a reset robot's velocity, clock, di
 _ZERO_FROM_COLLIDED = (0.0,) * (t.N_BODY - t.COLLIDED)  # ... contact flag and odometry
 _NO_PEOPLE = np.zeros((0, 5))
 _NO_MOVING = np.zeros((0, 4))
+_NO_WALKERS = np.zeros((0, W_END + 1))
+_NO_ROUTE = np.zeros((0, 3))
 
 Outputs = tuple[NDArray[np.float64], NDArray[np.float32], NDArray[np.bool_]]
 """A step's outputs for every robot: float64, float32 and bool buffers (`Core.outputs`)."""
@@ -141,8 +143,10 @@ class Core:
         self._other_scans: dict[tuple[int, int], Scan] = {}
         self._grids: dict[int, tuple[Scenario, SegmentGrid]] = {}
         self._groups: list[tuple[SegmentGrid, NDArray[np.int64]]] | None = None
-        self._people: set[int] = set()  # robots whose world has people
-        self.ranges = np.zeros((n, 4), dtype=np.int64)  # each robot's people, edges in a tick
+        # every robot's people in one set of arrays (`_movers`), their rows in it: people,
+        # edges, route
+        self._movers: tuple[NDArray[np.float64], ...] | None = None
+        self.ranges = np.zeros((n, 5), dtype=np.int64)
 
     # -- episodes ----------------------------------------------------------------------
     def _layout(self, k: int, scenario: Scenario, start: Pose2D | None, goal: Any
@@ -179,10 +183,7 @@ class Core:
         if old is None or old.grid is not world.grid:
             self._groups = None  # regrouped on the next tick
         self.scenarios[k], self.layouts[k], self.worlds[k] = scenario, layout, world
-        if world.n_movers:
-            self._people.add(k)
-        else:
-            self._people.discard(k)
+        self._seat_movers(k, old, world)
         errors = self.errors[k] = WheelErrors.draw(self.odometry_config, rng)
         for j, las in self._sim:
             at = self._bias_at[j]
@@ -237,10 +238,6 @@ class Core:
         [m/s] (clipped to the motor limit, then the acceleration limit), and observe every
         robot of ``rows`` into `out` (for robots just reset: their first observation; their
         reward is meaningless)."""
-        if self._people:
-            for k in rows[moves].tolist():
-                if k in self._people:
-                    self.worlds[k].advance_movers(self.dt)
         out64, out32, outb = self.out
         groups = self._grid_groups()
         for grid, group in groups:
@@ -251,11 +248,11 @@ class Core:
                 if not pick.any():
                     continue
                 mine, mv, act = rows[pick], moves[pick], actions[pick]
-            people, moving = self._moving(mine)
+            people, moving, walkers, route = self._gather_movers()
             t.tick(mine, mv, act, lo, self.body, self.params, self.normals, self.uniforms,
                    self.lasers_table, self.tables, self.bias, grid.frame, grid.cell_start,
                    grid.cell_items, grid.cell_segments, grid.segments, grid.point_direction,
-                   people, self.ranges, moving, out64, out32, outb, self.at)
+                   people, self.ranges, moving, walkers, route, out64, out32, outb, self.at)
         for j, las in self._others:
             b = las.geometry.n_beams
             for k in rows.tolist():
@@ -267,29 +264,47 @@ class Core:
                 out64[at:at + b] = scan.ranges
                 out32[at:at + b] = scan.to_observation()
 
-    def _moving(self, rows: NDArray[np.int64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """The people of robots ``rows`` (centre before and after the step, half side) and
-        their edges, and each robot's range in them (`ranges`)."""
-        if not self._people:
-            return _NO_PEOPLE, _NO_MOVING
-        if rows.shape[0] == 1:  # one robot (CorridorEnv): its world's own arrays
-            k = rows[0]
-            world = self.worlds[k]
-            if self.ranges[k, 1] != world.people.shape[0] or self.ranges[k, 0]:
-                m = world.people.shape[0]
-                self.ranges[k] = (0, m, 0, 4 * m)
-            return world.people, world.moving_pd
-        worlds = [self.worlds[k] for k in rows.tolist()]
-        counts = np.array([w.n_movers for w in worlds], dtype=np.int64)
-        hi = np.cumsum(counts)
-        self.ranges[rows, 0] = hi - counts
-        self.ranges[rows, 1] = hi
-        self.ranges[rows, 2] = 4 * (hi - counts)
-        self.ranges[rows, 3] = 4 * hi
-        if not hi[-1]:
-            return _NO_PEOPLE, _NO_MOVING
-        return (np.concatenate([w.people for w in worlds]),
-                np.concatenate([w.moving_pd for w in worlds]))
+    def _seat_movers(self, k: int, old: World | None, world: World) -> None:
+        """Robot k's new world keeps its movers in the gathered arrays (`_gather_movers`),
+        in the rows of the old world's when they fit (the same scenario's people: no
+        gathering of every robot's on each reset), else all are gathered on the next tick."""
+        if not (world.n_movers or (old is not None and old.n_movers)):
+            return
+        if (self._movers is None or old is None or old.n_movers != world.n_movers
+                or old.route.shape != world.route.shape):
+            self._movers = None
+            return
+        people, moving, walkers, route = self._movers
+        a, b, _, _, r = self.ranges[k].tolist()
+        old.adopt(old.people.copy(), old.moving_pd.copy(), old.walkers.copy())  # its own again
+        world.adopt(people[a:b], moving[4 * a:4 * b], walkers[a:b])
+        route[r:r + world.route.shape[0]] = world.route
+
+    def _gather_movers(self) -> tuple[NDArray[np.float64], ...]:
+        """Every robot's people (centre before and after the step, half side), their edges,
+        walkers and routes (`corridor_env.world.walk`), in one set of arrays that the
+        worlds keep their movers in (`World.adopt`) and the step kernel walks them in, and
+        each robot's rows in them (`ranges`); gathered again after a reset changed them."""
+        if self._movers is None:
+            if not any(w.n_movers for w in self.worlds):
+                self._movers = (_NO_PEOPLE, _NO_MOVING, _NO_WALKERS, _NO_ROUTE)
+                self.ranges[:] = 0
+                return self._movers
+            counts = np.array([w.n_movers for w in self.worlds], dtype=np.int64)
+            hi = np.cumsum(counts)
+            route_hi = np.cumsum([w.route.shape[0] for w in self.worlds])
+            self.ranges[:, 0], self.ranges[:, 1] = hi - counts, hi
+            self.ranges[:, 2], self.ranges[:, 3] = 4 * (hi - counts), 4 * hi
+            self.ranges[:, 4] = route_hi - [w.route.shape[0] for w in self.worlds]
+            people = np.empty((hi[-1], 5))
+            moving = np.empty((4 * hi[-1], 4))
+            walkers = np.empty((hi[-1], W_END + 1))
+            for k, w in enumerate(self.worlds):
+                a, b = self.ranges[k, 0], self.ranges[k, 1]
+                w.adopt(people[a:b], moving[4 * a:4 * b], walkers[a:b])
+            self._movers = (people, moving, walkers,
+                            np.concatenate([w.route for w in self.worlds]))
+        return self._movers
 
     # -- reading the outputs -----------------------------------------------------------
     def readings(self, j: int) -> NDArray[np.float64]:

@@ -6,7 +6,7 @@ physics, odometry, state, sensor poses, ray cast, sensor model) passed about 76 
 a third of an env.step. `tick` runs the same stages, from the same inline functions the
 stage kernels use (`physics.wheel`, `physics.substeps`, `odometry.reckon`,
 `lms200_model.sensor_pose`, `raycast.scan_grid`/`scan_sweep`, `lms200_model.model_scan`),
-on the core's packed arrays: 22 arrays for any number of robots and lasers.
+on the core's packed arrays: 24 arrays for any number of robots and lasers.
 
 The robots' state is one float64 array ``body`` (n, `N_BODY`) with the columns below;
 the lasers are rows of ``lasers`` (their numbers, columns ``L_*``) and ``tables`` (beam
@@ -25,6 +25,7 @@ from corridor_env.lms200_model import model_scan, sensor_pose
 from corridor_env.odometry import reckon, wrap
 from corridor_env.physics import substeps, wheel
 from corridor_env.raycast import SWEEP_SEGMENTS_PER_BEAM, scan_grid, scan_sweep
+from corridor_env.world import walk
 
 __all__ = ["tick", "N_BODY", "N_PARAMS", "N_LASER"]
 
@@ -60,16 +61,19 @@ AT_COLLISION, AT_REACHED = 7, 8  # in the bool buffer
 @njit(cache=True, error_model="numpy")
 def tick(rows, moves, actions, lo, body, params, normals, uniforms, lasers, tables, bias,
          grid, cell_start, cell_items, cell_segs, segs, point_dir, people, ranges, moving,
-         out64, out32, outb, at):
+         walkers, route, out64, out32, outb, at):
     """Step robots ``rows[j]`` with ``moves[j]`` (wheel commands ``actions[j]`` [m/s]), then
     observe every robot of ``rows`` (all in one static grid, ``grid`` = x0, y0, cell, nx,
     ny, number of static segments, with its CSR cells, their segments, the segments and
     the same in point-direction form).
 
     Robot r's people are rows ``ranges[r, 0]:ranges[r, 1]`` of ``people`` (centre before
-    and after the step, half side), their edges rows ``ranges[r, 2]:ranges[r, 3]`` of
-    ``moving`` (point-direction form); its random numbers are row ``r - lo`` of
-    ``normals`` and ``uniforms`` (drawn before)."""
+    and after the step, half side) and of ``walkers`` (their routes from row
+    ``ranges[r, 4]`` of ``route``), their edges rows ``ranges[r, 2]:ranges[r, 3]`` of
+    ``moving`` (point-direction form): a moving robot's people walk first
+    (`corridor_env.world.walk`; here, not in a call per world: profiled, the walk's own
+    call and its Python were 1.2 us of a university env.step). Its random numbers are
+    row ``r - lo`` of ``normals`` and ``uniforms`` (drawn before)."""
     dt = params[P_DT]
     n_sub = int(params[P_SUBSTEPS])
     x0, y0, cell = grid[0], grid[1], grid[2]
@@ -90,6 +94,10 @@ def tick(rows, moves, actions, lo, body, params, normals, uniforms, lasers, tabl
     for j in range(rows.shape[0]):
         r = rows[j]
         if moves[j]:
+            p_lo, p_hi = ranges[r, 0], ranges[r, 1]
+            if p_hi > p_lo:
+                walk(route, ranges[r, 4], walkers[p_lo:p_hi], dt, people[p_lo:p_hi],
+                     moving[ranges[r, 2]:ranges[r, 3]])
             # wheels: motor and acceleration limits, true diameters, slip
             body[r, WHEEL], g0 = wheel(actions[j, 0], body[r, WHEEL], body[r, SCALE],
                                        normals[r - lo, 0], params[P_SLIP], params[P_VMAX],

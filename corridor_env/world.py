@@ -3,7 +3,8 @@
 A `World` is built from one episode's `Layout` (shapely walls, start, goal, movers). It
 holds the `SegmentGrid` the lasers ray-cast against and the robot's physics tests its box
 against (`corridor_env.physics`), and the people: square boxes walking back and forth
-along their paths (`advance_movers`). A robot is not part of its world, so a laser never
+along their paths (`walk`: by `advance_movers`, or by the simulation core's step kernel
+in the core's arrays, `World.adopt`). A robot is not part of its world, so a laser never
 sees its own robot; the simulation core (`corridor_env.core`) keeps the robots. Worlds of
 the same scenario without random obstacles share one grid (`grid=`). ``space`` is the
 world as a pymunk space (walls as static segments, people as kinematic boxes), built on
@@ -31,34 +32,63 @@ __all__ = ["World"]
 _BOX_CORNERS = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]])
 
 
-@njit(cache=True, error_model="numpy")
-def _walk(path, start, cum, total, speed, dt, walked, size, people, segments, pd):
-    """Every mover m walks on by speed[m] * dt along its path (vertices
-    path[start[m]:start[m+1]], cumulative lengths cum, total length total[m]; it turns
-    around at both ends) from distance walked[m]: ``people[m]`` gets its centre before (0:2)
-    and after (2:4) the walk and its half side (4), ``segments`` the 4 edges of its
-    axis-aligned square of side size[m] and ``pd`` the same in point-direction form."""
-    for m in range(walked.shape[0]):
+# walkers columns: how far each mover has walked [m], its speed [m/s], route length [m],
+# side [m], first and end rows of its route's vertices (rows of ``route``: x, y, distance
+# along the route [m])
+W_WALKED, W_SPEED, W_LENGTH, W_SIZE, W_FIRST, W_END = range(6)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def walk(route, at, walkers, dt, people, pd):
+    """Every mover m (row of ``walkers``) walks on by its speed * dt along its route (rows
+    ``at + walkers[m, W_FIRST]:at + walkers[m, W_END]`` of ``route``; it turns around at
+    both ends): ``people[m]`` gets its centre before (0:2) and after (2:4) the walk and its
+    half side (4), ``pd`` rows 4m:4m + 4 the edges of its axis-aligned square in
+    point-direction form (`edges` gives them as segments). The simulation core's step
+    kernel (`corridor_env.tick`) and `World.advance_movers` call this."""
+    for m in range(walkers.shape[0]):
         people[m, 0] = people[m, 2]
         people[m, 1] = people[m, 3]
-        walked[m] += speed[m] * dt
-        length = total[m]
+        walkers[m, W_WALKED] += walkers[m, W_SPEED] * dt
+        walked = walkers[m, W_WALKED]
+        length = walkers[m, W_LENGTH]
         turn = 2.0 * length
-        s = walked[m] - turn * math.floor(walked[m] / turn)  # in [0, 2 length)
+        s = walked - turn * math.floor(walked / turn)  # in [0, 2 length)
         if s > length:
             s = 2.0 * length - s
-        lo, hi = start[m], start[m + 1]
+        lo, hi = at + int(walkers[m, W_FIRST]), at + int(walkers[m, W_END])
         i = lo
-        while i + 2 < hi and cum[i + 1] < s:
+        while i + 2 < hi and route[i + 1, 2] < s:
             i += 1
-        seg = cum[i + 1] - cum[i]
-        f = (s - cum[i]) / seg if seg > 0.0 else 0.0
-        x = path[i, 0] + f * (path[i + 1, 0] - path[i, 0])
-        y = path[i, 1] + f * (path[i + 1, 1] - path[i, 1])
+        seg = route[i + 1, 2] - route[i, 2]
+        f = (s - route[i, 2]) / seg if seg > 0.0 else 0.0
+        x = route[i, 0] + f * (route[i + 1, 0] - route[i, 0])
+        y = route[i, 1] + f * (route[i + 1, 1] - route[i, 1])
         people[m, 2] = x
         people[m, 3] = y
-        h = 0.5 * size[m]
+        h = 0.5 * walkers[m, W_SIZE]
         people[m, 4] = h
+        cx = (x - h, x + h, x + h, x - h)
+        cy = (y - h, y - h, y + h, y + h)
+        for k in range(4):
+            r = 4 * m + k
+            pd[r, 0] = cx[k]
+            pd[r, 1] = cy[k]
+            pd[r, 2] = cx[(k + 1) % 4] - cx[k]
+            pd[r, 3] = cy[(k + 1) % 4] - cy[k]
+
+
+@njit(cache=True, error_model="numpy")
+def _walk(route, walkers, dt, people, pd):
+    walk(route, 0, walkers, dt, people, pd)
+
+
+@njit(cache=True, error_model="numpy")
+def edges(people, segments):
+    """The movers' square edges (4 K, 4) [ax, ay, bx, by] from ``people`` (K, 5), the
+    corners as `walk` makes them (the same numbers)."""
+    for m in range(people.shape[0]):
+        x, y, h = people[m, 2], people[m, 3], people[m, 4]
         cx = (x - h, x + h, x + h, x - h)
         cy = (y - h, y - h, y + h, y + h)
         for k in range(4):
@@ -67,29 +97,25 @@ def _walk(path, start, cum, total, speed, dt, walked, size, people, segments, pd
             segments[r, 1] = cy[k]
             segments[r, 2] = cx[(k + 1) % 4]
             segments[r, 3] = cy[(k + 1) % 4]
-            pd[r, 0] = cx[k]
-            pd[r, 1] = cy[k]
-            pd[r, 2] = cx[(k + 1) % 4] - cx[k]
-            pd[r, 3] = cy[(k + 1) % 4] - cy[k]
 
 
 @functools.lru_cache(maxsize=64)
-def _routes(movers: tuple[tuple[Any, float, float], ...]) -> tuple[NDArray[Any], ...]:
-    """The movers' (path, speed, size) as the arrays `_walk` reads (read-only, shared by
-    every world with these routes: a reset builds them once per scenario, not per episode):
-    path vertices, each path's first vertex, cumulative lengths, total lengths, speeds,
-    sizes."""
+def _routes(movers: tuple[tuple[Any, float, float], ...]) -> tuple[NDArray[Any], NDArray[Any]]:
+    """The movers' (path, speed, size) as `walk` reads them (read-only, shared by every
+    world with these routes: a reset builds them once per scenario, not per episode): the
+    route vertices (x, y, distance along the route) and the walkers' columns from
+    ``W_SPEED`` on."""
     paths = [np.asarray(path, dtype=np.float64).reshape(-1, 2) for path, _, _ in movers]
     cum = [np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))]) for p in paths]
-    arrays = (np.vstack(paths) if paths else np.zeros((0, 2)),
-              np.cumsum([0] + [len(p) for p in paths]).astype(np.int64),
-              np.concatenate(cum) if cum else np.zeros(0),
-              np.array([c[-1] for c in cum], dtype=np.float64),
-              np.array([speed for _, speed, _ in movers], dtype=np.float64),
-              np.array([size for _, _, size in movers], dtype=np.float64))
-    for a in arrays:
+    route = (np.column_stack([np.vstack(paths), np.concatenate(cum)]) if paths
+             else np.zeros((0, 3)))
+    ends = np.cumsum([0] + [len(p) for p in paths])
+    table = np.array([[speed, c[-1], size, ends[m], ends[m + 1]]
+                      for m, ((_, speed, size), c) in enumerate(zip(movers, cum, strict=True))],
+                     dtype=np.float64).reshape(-1, W_END)
+    for a in (route, table):
         a.flags.writeable = False
-    return arrays
+    return route, table
 
 
 class World:
@@ -97,8 +123,9 @@ class World:
 
     ``segments`` (M, 4) [m] are the static walls (``grid.segments``); `moving_segments`
     the current edges of the movers, `mover_centers` and ``mover_sizes`` [m] their boxes.
-    ``time`` [s] is the sim time of the world (the movers' clock). ``grid`` may be given
-    to share a static grid among worlds with the same walls.
+    ``grid`` may be given to share a static grid among worlds with the same walls. The
+    movers' state is ``people``, ``moving_pd`` and ``walkers`` (columns ``W_*``) along
+    ``route`` (`walk`); the simulation core may move it into arrays of its own (`adopt`).
     """
 
     def __init__(self, layout: Layout | Scenario, grid: SegmentGrid | None = None,
@@ -111,16 +138,15 @@ class World:
         self.segments = self.grid.segments
         movers = layout.movers
         k = len(movers)
-        (self._path, self._path_start, self._cum, self._total, self._speed,
-         self.mover_sizes) = _routes(tuple((tuple(map(tuple, m.path)), m.speed, m.size)
-                                     for m in movers))
-        self._walked = np.array([float(m.phase or 0.0) for m in movers], dtype=np.float64)
+        self.route, table = _routes(tuple((tuple(map(tuple, m.path)), m.speed, m.size)
+                                          for m in movers))
+        self.walkers = np.empty((k, W_END + 1))
+        self.walkers[:, W_WALKED] = [float(m.phase or 0.0) for m in movers]
+        self.walkers[:, W_SPEED:] = table
+        self.mover_sizes = table[:, W_SIZE - W_SPEED]
         self.people = np.zeros((k, 5))  # centres before and after the latest step, half side
-        self._centers = self.people[:, 2:4]
-        self._moving = np.zeros((4 * k, 4))
-        self.moving_pd = np.zeros((4 * k, 4))  # point-direction form for the ray cast
+        self.moving_pd = np.zeros((4 * k, 4))  # the edges, point-direction form (ray cast)
         self._walk(0.0)
-        self.time = 0.0
         self._space: Any = None
 
     @property
@@ -141,31 +167,39 @@ class World:
     @property
     def n_movers(self) -> int:
         """Number of people walking in this world."""
-        return int(self._walked.shape[0])
+        return self.walkers.shape[0]
 
     def _walk(self, dt: float) -> None:
         if self.n_movers:
-            _walk(self._path, self._path_start, self._cum, self._total, self._speed, dt,
-                  self._walked, self.mover_sizes, self.people, self._moving, self.moving_pd)
+            _walk(self.route, self.walkers, dt, self.people, self.moving_pd)
 
     def moving_segments(self) -> NDArray[np.float64]:
-        """Current edges of the movers, (4 K, 4) [m]; read-only view."""
-        view = self._moving.view()
-        view.flags.writeable = False
-        return view
+        """Current edges of the movers, (4 K, 4) [m] (a new array)."""
+        segments = np.empty((4 * self.n_movers, 4))
+        if self.n_movers:
+            edges(self.people, segments)
+        return segments
 
     @property
     def mover_centers(self) -> NDArray[np.float64]:
         """Current centres of the movers' boxes, (K, 2) [m]; read-only view."""
-        view = self._centers.view()
+        view = self.people[:, 2:4]
         view.flags.writeable = False
         return view
 
     def advance_movers(self, dt: float) -> None:
-        """Walk every mover on by ``speed * dt`` along its path; the sim time advances.
-        ``people`` then holds each one's centre before and after, and its half side."""
+        """Walk every mover on by ``speed * dt`` along its path (`walk`). ``people`` then
+        holds each one's centre before and after, and its half side."""
         self._walk(dt)
-        self.time += dt
+
+    def adopt(self, people: NDArray[np.float64], moving_pd: NDArray[np.float64],
+              walkers: NDArray[np.float64]) -> None:
+        """Keep the movers' state in the given arrays from now on (the simulation core's,
+        where its step kernel walks them): the current state is copied into them."""
+        people[:] = self.people
+        moving_pd[:] = self.moving_pd
+        walkers[:] = self.walkers
+        self.people, self.moving_pd, self.walkers = people, moving_pd, walkers
 
     @property
     def space(self) -> Any:
@@ -183,7 +217,7 @@ class World:
                 space.add(body, pymunk.Poly.create_box(body, (size, size)))
                 self._bodies.append(body)
             self._space = space
-        for body, (x, y) in zip(self._bodies, self._centers, strict=True):
+        for body, (x, y) in zip(self._bodies, self.people[:, 2:4], strict=True):
             body.position = (float(x), float(y))
             self._space.reindex_shapes_for_body(body)
         return self._space
@@ -196,7 +230,7 @@ class World:
         Returns distances [m] (``inf``: nothing within ``max_range``) and hit indices
         (static segment ``s``, ``len(segments) + j`` for moving segment ``j``, -1 none).
         """
-        return self.grid.cast(ox, oy, angles, max_range, self._moving)
+        return self.grid.cast(ox, oy, angles, max_range, self.moving_segments())
 
     def cast_beams(self, px, py, pc, ps, beam_c, beam_s, per_beam, max_range, out_range,
                    out_index, sweep=None) -> None:
@@ -216,7 +250,8 @@ class World:
     def segment_direction(self, index: NDArray[np.int64]) -> NDArray[np.float64]:
         """Unit direction vectors (N, 2) of the segments with the given hit indices
         (rows for -1 are zero)."""
-        allsegs = np.vstack([self.segments, self._moving]) if len(self._moving) else self.segments
+        allsegs = (np.vstack([self.segments, self.moving_segments()]) if self.n_movers
+                   else self.segments)
         d = np.zeros((len(index), 2))
         hit = index >= 0
         s = allsegs[index[hit]]

@@ -48,3 +48,34 @@ def test_a_person_walking_into_the_robot_is_a_collision():
             break
     assert terminated and info["collision"]
     assert info["sim_time"] == pytest.approx(0.1 * round((10.0 - 6.0 - 0.3 - 0.2) / 0.1), abs=0.11)
+
+
+def test_the_core_walks_people_as_a_world_alone_does():
+    # the step kernel walks each sub-env's people in the core's arrays (World.adopt); a
+    # world alone walks them with advance_movers: the same numbers, bit for bit
+    from corridor_env.vector_env import CorridorVectorEnv
+
+    venv = CorridorVectorEnv(3, scenario="university")
+    venv.reset(seed=4)
+    worlds = list(venv.worlds)
+    alone = [World(w.layout) for w in worlds]
+    still = np.zeros((3, 2))
+    for _ in range(6):
+        _, _, terminated, truncated, _ = venv.step(still)
+        assert not (terminated | truncated).any()
+        for w in alone:
+            w.advance_movers(venv.dt)
+    assert venv.worlds == worlds and all(w.n_movers for w in worlds)
+    for w, a in zip(worlds, alone, strict=True):
+        np.testing.assert_array_equal(w.people, a.people)
+        np.testing.assert_array_equal(w.moving_pd, a.moving_pd)
+        np.testing.assert_array_equal(w.moving_segments(), a.moving_segments())
+    # a new episode takes the old one's place in the core's arrays; the old world keeps
+    # its people where they were
+    before = worlds[0].people.copy()
+    venv.reset(options={"reset_mask": [True, False, False]})
+    venv.step(still)
+    assert venv.worlds[0] is not worlds[0]
+    np.testing.assert_array_equal(worlds[0].people, before)
+    alone[1].advance_movers(venv.dt)
+    np.testing.assert_array_equal(venv.worlds[1].people, alone[1].people)
