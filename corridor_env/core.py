@@ -140,6 +140,8 @@ class Core:
         self.normals = np.zeros((self.block, normal_at))
         self.uniforms = np.zeros((self.block, uniform_at))
         self.out: Outputs = self.outputs()
+        self._view_plan = self._view_cuts()
+        self._scan_keys = [key for key, *_ in self._view_plan[1][6:]]
         self._other_scans: dict[tuple[int, int], Scan] = {}
         self._grids: dict[int, tuple[Scenario, SegmentGrid]] = {}
         self._groups: list[tuple[SegmentGrid, NDArray[np.int64]]] | None = None
@@ -214,16 +216,13 @@ class Core:
         return self._groups
 
     # -- stepping ----------------------------------------------------------------------
-    def draw(self, stepping: NDArray[np.int64], resetting: NDArray[np.int64],
-             lo: int = 0) -> None:
-        """Each robot's random numbers of this step from its own noise stream, for the
-        block of robots from ``lo``: the robots ``stepping`` draw wheel slip and their
-        lasers' numbers, those just reset (``resetting``) only their lasers' numbers."""
-        if self.normals.shape[1] or self.uniforms.shape[1]:
-            if stepping.size:
-                fill(self.streams, stepping, lo, self.normals, 0, self.uniforms)
-            if resetting.size:
-                fill(self.streams, resetting, lo, self.normals, self._slip, self.uniforms)
+    def draw(self, rows: NDArray[np.int64], moves: NDArray[np.bool_], lo: int = 0) -> None:
+        """The random numbers of this step of robots ``rows`` (of the block of robots from
+        ``lo``), each from its own noise stream, in one call: the robots that move
+        (``moves``) draw wheel slip and their lasers' numbers, the others (just reset) only
+        their lasers' numbers."""
+        if rows.size and (self.normals.shape[1] or self.uniforms.shape[1]):
+            fill(self.streams, rows, moves, lo, self.normals, self._slip, self.uniforms)
 
     def outputs(self) -> Outputs:
         """Fresh output buffers for every robot (float64, float32, bool), for `tick`."""
@@ -333,31 +332,38 @@ class Core:
 
     def views(self) -> tuple[dict[str, NDArray[Any]], dict[str, NDArray[Any]], NDArray[np.float64]]:
         """The latest outputs as the vector env's observation dict, info dict (REP-117 scans
-        under ``scan``, ``scan_1``, ...) and rewards, (n, ...) arrays each."""
-        out64, out32, outb = self.out
-        n, at = self.n, self.at
-        obs: dict[str, NDArray[Any]] = {}
-        scans: dict[str, NDArray[Any]] = {}
-        for j, las in enumerate(self.lasers):
-            b, a = las.geometry.n_beams, self.scan_at[j]
-            key = "scan" if j == 0 else f"scan_{j}"
-            obs[key] = out32[a:a + n * b].reshape(n, b)
-            scans[key] = out64[a:a + n * b].reshape(n, b)
-        obs["odometry"] = out32[at[t.AT_ODOM_OBS]:at[t.AT_ODOM_OBS] + 3 * n].reshape(n, 3)
-        obs["goal"] = out32[at[t.AT_GOAL_OBS]:at[t.AT_GOAL_OBS] + 2 * n].reshape(n, 2)
-        info = {
-            "pose": out64[at[t.AT_POSE]:at[t.AT_POSE] + 3 * n].reshape(n, 3),
-            "odom_pose": out64[at[t.AT_ODOM]:at[t.AT_ODOM] + 3 * n].reshape(n, 3),
-            "start_pose": self.start.copy(),
-            "collision": outb[at[t.AT_COLLISION]:at[t.AT_COLLISION] + n],
-            "goal_reached": outb[at[t.AT_REACHED]:at[t.AT_REACHED] + n],
-            "distance_to_goal": out64[at[t.AT_DISTANCE]:at[t.AT_DISTANCE] + n],
-            "sim_time": out64[at[t.AT_TIME]:at[t.AT_TIME] + n],
-            "certified": self.certified.copy(),
-            "redraws": self.redraws.copy(),
-            **scans,
-        }
-        return obs, info, out64[at[t.AT_REWARD]:at[t.AT_REWARD] + n]
+        under ``scan``, ``scan_1``, ...) and rewards, (n, ...) arrays each: views of the
+        buffers, cut where `_view_cuts` says (Python ints; measured: 7.5 -> 4 us a step
+        at 64 robots)."""
+        bufs = self.out
+        obs_plan, info_plan, reward_at = self._view_plan
+        obs = {key: bufs[buf][a:b].reshape(shape) for key, buf, a, b, shape in obs_plan}
+        pose, odom, collision, reached, distance, time, *scans = [
+            bufs[buf][a:b].reshape(shape) for _, buf, a, b, shape in info_plan]
+        info = {"pose": pose, "odom_pose": odom, "start_pose": self.start.copy(),
+                "collision": collision, "goal_reached": reached, "distance_to_goal": distance,
+                "sim_time": time, "certified": self.certified.copy(),
+                "redraws": self.redraws.copy()}
+        info.update(zip(self._scan_keys, scans, strict=True))
+        return obs, info, bufs[0][reward_at:reward_at + self.n]
+
+    def _view_cuts(self) -> tuple[list[tuple[str, int, int, int, tuple[int, ...]]], ...]:
+        """Where `views` cuts the buffers: (key, buffer, start, stop, shape) of each
+        observation and info entry, in their order, and the rewards' offset."""
+        n, at = self.n, [int(a) for a in self.at]
+        scans = [("scan" if j == 0 else f"scan_{j}", self.scan_at[j],
+                  las.geometry.n_beams) for j, las in enumerate(self.lasers)]
+        obs = [(key, 1, a, a + n * b, (n, b)) for key, a, b in scans]
+        obs += [("odometry", 1, at[t.AT_ODOM_OBS], at[t.AT_ODOM_OBS] + 3 * n, (n, 3)),
+                ("goal", 1, at[t.AT_GOAL_OBS], at[t.AT_GOAL_OBS] + 2 * n, (n, 2))]
+        info = [("pose", 0, at[t.AT_POSE], at[t.AT_POSE] + 3 * n, (n, 3)),
+                ("odom_pose", 0, at[t.AT_ODOM], at[t.AT_ODOM] + 3 * n, (n, 3)),
+                ("collision", 2, at[t.AT_COLLISION], at[t.AT_COLLISION] + n, (n,)),
+                ("goal_reached", 2, at[t.AT_REACHED], at[t.AT_REACHED] + n, (n,)),
+                ("distance_to_goal", 0, at[t.AT_DISTANCE], at[t.AT_DISTANCE] + n, (n,)),
+                ("sim_time", 0, at[t.AT_TIME], at[t.AT_TIME] + n, (n,))]
+        info += [(key, 0, a, a + n * b, (n, b)) for key, a, b in scans]
+        return obs, info, at[t.AT_REWARD]
 
     def pose(self, k: int) -> Pose2D:
         """Robot ``k``'s true pose (world frame)."""

@@ -36,7 +36,6 @@ __all__ = ["CorridorEnv", "RewardConfig", "RESET_OPTIONS", "POSITION_BOUND", "ST
 
 RESET_OPTIONS = ("scenario", "start", "goal")
 _FIRST = np.zeros(1, dtype=np.int64)
-_NONE = np.zeros(0, dtype=np.int64)
 _MOVE = np.ones(1, dtype=bool)
 _STAY = np.zeros(1, dtype=bool)
 _STILL = np.zeros((1, 2))
@@ -211,7 +210,7 @@ class CorridorEnv(gymnasium.Env):
         core = self.core
         core.rngs[0] = self.np_random
         core.reset_robot(0, self.scenario, start, options.get("goal"))
-        core.draw(_NONE, _FIRST)
+        core.draw(_FIRST, _STAY)
         core.outputs()
         core.tick(_FIRST, _STAY, _STILL)
         obs, info = self._one()
@@ -236,7 +235,7 @@ class CorridorEnv(gymnasium.Env):
         a = self._check_action(action)
         core = self.core
         core.rngs[0] = self.np_random
-        core.draw(_FIRST, _NONE)
+        core.draw(_FIRST, _MOVE)
         core.outputs()
         core.tick(_FIRST, _MOVE, a)
         obs, info = self._one()

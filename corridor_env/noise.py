@@ -107,21 +107,21 @@ def _normal(s, k, w, f):
 
 
 @njit(cache=True)
-def _fill(states, rows, lo, normals, n_from, uniforms, k, w, f):
+def _fill(states, rows, full, lo, normals, n_skip, uniforms, k, w, f):
     for j in range(rows.shape[0]):
         r = rows[j]
         s = states[r]
-        for b in range(n_from, normals.shape[1]):
+        for b in range(0 if full[j] else n_skip, normals.shape[1]):
             s, normals[r - lo, b] = _normal(s, k, w, f)
         for b in range(uniforms.shape[1]):
             s, uniforms[r - lo, b] = _uniform(s)
         states[r] = s
 
 
-def fill(states: NDArray[np.uint64], rows: NDArray[np.int64], lo: int,
-         normals: NDArray[np.float64], n_from: int, uniforms: NDArray[np.float64]) -> None:
-    """Robot r of ``rows`` (each robot's stream state ``states[r]``, advanced in place)
-    draws row ``r - lo`` of ``normals`` from column ``n_from`` on, then that row of
-    ``uniforms``."""
-    _fill(states, rows, lo, normals, n_from, uniforms, _K, _W, _F)
+def fill(states: NDArray[np.uint64], rows: NDArray[np.int64], full: NDArray[np.bool_], lo: int,
+         normals: NDArray[np.float64], n_skip: int, uniforms: NDArray[np.float64]) -> None:
+    """Robot r = ``rows[j]`` (each robot's stream state ``states[r]``, advanced in place)
+    draws row ``r - lo`` of ``normals`` (from column 0 when ``full[j]``, else from column
+    ``n_skip`` on), then that row of ``uniforms``."""
+    _fill(states, rows, full, lo, normals, n_skip, uniforms, _K, _W, _F)
 

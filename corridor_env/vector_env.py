@@ -19,6 +19,7 @@ reward 0. ``max_episode_steps`` (from the registration: 1000) truncates, as the
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -38,7 +39,6 @@ from corridor_env.world import World
 
 __all__ = ["CorridorVectorEnv"]
 
-_NONE = np.zeros(0, dtype=np.int64)
 
 class CorridorVectorEnv(VectorEnv):
     """``num_envs`` independent corridor robots (see the module docstring).
@@ -161,7 +161,8 @@ class CorridorVectorEnv(VectorEnv):
         core.outputs()
         for lo in range(0, n, core.block):
             hi = min(lo + core.block, n)
-            core.draw(_NONE, rows[(rows >= lo) & (rows < hi)], lo)
+            mine = rows[(rows >= lo) & (rows < hi)]
+            core.draw(mine, np.zeros(mine.size, dtype=bool), lo)
             core.tick(core.everyone[lo:hi], np.zeros(hi - lo, dtype=bool), np.zeros((hi - lo, 2)),
                       lo)
         obs, info, _ = core.views()
@@ -174,7 +175,9 @@ class CorridorVectorEnv(VectorEnv):
             raise ValueError(f"actions must be ({self.num_envs}, 2) wheel speeds [m/s]") from None
         if a.shape != (self.num_envs, 2):
             raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {a.shape}")
-        if not np.all(np.isfinite(a)):
+        # a finite sum is the quick test (measured: 6 -> 1.4 us for 64 robots); a sum of
+        # finite numbers may overflow, so only the element test names the bad ones
+        if not math.isfinite(a.sum()) and not np.isfinite(a).all():
             bad = sorted({int(i) for i in np.argwhere(~np.isfinite(a))[:, 0]})
             raise ValueError(f"actions must be finite wheel speeds [m/s]; sub-env(s) {bad} are not")
         return a
@@ -193,10 +196,7 @@ class CorridorVectorEnv(VectorEnv):
             hi = min(lo + core.block, self.num_envs)
             block = moving[lo:hi]
             rows = core.everyone[lo:hi]
-            if block.all():
-                core.draw(rows, _NONE, lo)
-            else:
-                core.draw(rows[block], rows[~block], lo)
+            core.draw(rows, block, lo)
             core.tick(rows, block, a[lo:hi], lo)
         obs, info, reward = core.views()
         self._steps += moving

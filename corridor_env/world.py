@@ -141,8 +141,9 @@ class World:
         self.route, table = _routes(tuple((tuple(map(tuple, m.path)), m.speed, m.size)
                                           for m in movers))
         self.walkers = np.empty((k, W_END + 1))
-        self.walkers[:, W_WALKED] = [float(m.phase or 0.0) for m in movers]
-        self.walkers[:, W_SPEED:] = table
+        if k:
+            self.walkers[:, W_WALKED] = [float(m.phase or 0.0) for m in movers]
+            self.walkers[:, W_SPEED:] = table
         self.mover_sizes = table[:, W_SIZE - W_SPEED]
         self.people = np.zeros((k, 5))  # centres before and after the latest step, half side
         self.moving_pd = np.zeros((4 * k, 4))  # the edges, point-direction form (ray cast)

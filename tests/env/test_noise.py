@@ -9,7 +9,8 @@ from corridor_env import noise
 def _draw(seed, n_normals, n_uniforms, rows=(0,), n=1):
     states = np.full(n, np.uint64(seed), dtype=np.uint64) + np.arange(n, dtype=np.uint64)
     normals, uniforms = np.zeros((n, n_normals)), np.zeros((n, n_uniforms))
-    noise.fill(states, np.array(rows, dtype=np.int64), 0, normals, 0, uniforms)
+    noise.fill(states, np.array(rows, dtype=np.int64), np.ones(len(rows), dtype=bool), 0,
+               normals, 2, uniforms)
     return normals, uniforms, states
 
 
@@ -41,10 +42,11 @@ def test_a_robot_in_a_batch_draws_what_it_draws_alone():
     assert not np.array_equal(batch[0], batch[1])
 
 
-def test_rows_not_drawn_keep_their_stream_and_columns_before_n_from_stay():
+def test_rows_not_drawn_keep_their_stream_and_columns_before_n_skip_stay():
     states = np.array([5, 6], dtype=np.uint64)
     normals = np.full((2, 4), -9.0)
-    noise.fill(states, np.array([1], dtype=np.int64), 0, normals, 2, np.zeros((2, 0)))
+    noise.fill(states, np.array([1], dtype=np.int64), np.zeros(1, dtype=bool), 0, normals, 2,
+               np.zeros((2, 0)))
     assert states[0] == 5 and states[1] != 6
     assert (normals[0] == -9.0).all() and (normals[1, :2] == -9.0).all()
     assert np.isfinite(normals[1, 2:]).all() and (normals[1, 2:] != -9.0).all()
