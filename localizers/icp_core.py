@@ -217,13 +217,14 @@ def _nearest(qx: float, qy: float, ordered: np.ndarray, meta: np.ndarray, start:
             break  # every cell of this ring is at least (ring - 1) cells away
         for ix in range(max(cx - ring, 0), min(cx + ring + 1, nx)):
             edge_x = ix == cx - ring or ix == cx + ring
-            gap_x = max(ix - fx, fx - (ix + 1), 0.0) * cell
+            # the gaps to the cell's box, less 1 nm (far above the rounding of the cell
+            # arithmetic): a cell is skipped only when no point in it can be as near
+            gap_x = max(max(ix - fx, fx - (ix + 1)) * cell - 1e-9, 0.0)
             iy = cy - ring
             while iy <= cy + ring:
                 if 0 <= iy < ny:
-                    gap_y = max(iy - fy, fy - (iy + 1), 0.0) * cell
-                    # the skip's margin, far above rounding, keeps it exact
-                    if gap_x * gap_x + gap_y * gap_y <= (1.0 + 1e-9) * min(best_d2, limit2):
+                    gap_y = max(max(iy - fy, fy - (iy + 1)) * cell - 1e-9, 0.0)
+                    if gap_x * gap_x + gap_y * gap_y <= min(best_d2, limit2):
                         c = ix * ny + iy
                         for k in range(start[c], start[c + 1]):
                             dx = ordered[k, 0] - qx
@@ -251,6 +252,28 @@ def nearest_distances(points: np.ndarray, ref: np.ndarray, meta: np.ndarray, sta
         _, d2, _, _ = _nearest(points[i, 0], points[i, 1], ordered, meta, start, reach)
         out[i] = math.sqrt(d2)
     return out
+
+
+@njit(cache=True)
+def _all_above(h: np.ndarray, floor: float) -> bool:
+    """Whether every eigenvalue of the symmetric 3 x 3 ``h`` is proven above ``floor``:
+    the LDL^T factorization of ``h - (floor + margin) I`` has positive pivots. The margin
+    (1e-9 of the trace) is far above the rounding of this factorization and of
+    `np.linalg.eigh`'s eigenvalues (about 1e-15 of the norm), so where this says True
+    the eigenvalues `np.linalg.eigh` computes are above ``floor`` too; False where it
+    cannot tell."""
+    shift = floor + 1e-9 * (abs(h[0, 0]) + abs(h[1, 1]) + abs(h[2, 2]))
+    d0 = h[0, 0] - shift
+    if not d0 > 0.0:
+        return False
+    l10 = h[1, 0] / d0
+    l20 = h[2, 0] / d0
+    d1 = h[1, 1] - shift - l10 * h[1, 0]
+    if not d1 > 0.0:
+        return False
+    l21 = (h[2, 1] - l20 * h[1, 0]) / d1
+    d2 = h[2, 2] - shift - l20 * h[2, 0] - l21 * l21 * d1
+    return d2 > 0.0
 
 
 @njit(cache=True)
@@ -282,6 +305,7 @@ def icp_solve(src: np.ndarray, ref: np.ndarray, nrm: np.ndarray, meta: np.ndarra
     mean_abs = np.inf
     inv_s2 = 1.0 / (sigma_m * sigma_m)
     iterations = 0
+    decomposed = False
     ordered = ref[order]  # the reference in cell order (see `_nearest`)
     normals = nrm[order]
     hint = np.full((src.shape[0], 3), -1, dtype=np.int64)  # each point's last match:
@@ -336,7 +360,8 @@ def icp_solve(src: np.ndarray, ref: np.ndarray, nrm: np.ndarray, meta: np.ndarra
         d[2] = math.atan2(math.sin(d[2]), math.cos(d[2]))
         h += prior_info
         g += prior_info @ d
-        if min_information > 0.0:
+        decomposed = min_information > 0.0 and not _all_above(h_data, min_information)
+        if decomposed:  # (else no direction is below it: nothing to pin)
             values, vectors = np.linalg.eigh(h_data)
             for k in range(3):
                 if values[k] < min_information:
@@ -352,6 +377,8 @@ def icp_solve(src: np.ndarray, ref: np.ndarray, nrm: np.ndarray, meta: np.ndarra
         gate = max(gate_end, gate * gate_decay)
         if at_end and math.hypot(step[0], step[1]) < tol_m and abs(step[2]) < tol_rad:
             break
+    if min_information > 0.0 and not decomposed:
+        values, vectors = np.linalg.eigh(h_data)
     x[2] = math.atan2(math.sin(x[2]), math.cos(x[2]))
     return x, h_data, matched, iterations, mean_abs, values, vectors
 

@@ -14,7 +14,7 @@ from benchmarks.real_data import replay_localizer
 from benchmarks.relations import score_relations
 from corridor_env.geometry import Pose2D, Scan
 from hardware.logs import read_carmen, read_relations
-from localizers.icp_core import _nearest, _reach, build_grid, scan_normals
+from localizers.icp_core import _all_above, _nearest, _reach, build_grid, scan_normals
 
 ICP_CONFIGS = [
     {},
@@ -291,3 +291,24 @@ def test_ring_search_finds_the_first_of_the_nearest_points_as_a_full_scan_would(
                     assert order[k] == want and d2 == want_d2
                 else:
                     assert k < 0 or d2 > gate**2
+
+
+def test_the_eigenvalue_floor_test_agrees_with_eigh_and_says_true_only_when_proven():
+    """`_all_above` (which lets `icp_solve` skip the eigendecomposition) never says True
+    when an eigenvalue is at or below the floor, and says True once the smallest is above
+    it by more than its margin, on random symmetric matrices of an ICP information's
+    scale."""
+    rng = np.random.default_rng(11)
+    floor = 1e3
+    for _ in range(2000):
+        q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        values = np.sort(10.0 ** rng.uniform(1.0, 8.0, 3))
+        values[0] = floor * rng.choice([0.5, 0.999, 1.0, 1.001, 1.1, 10.0])
+        h = (q * values) @ q.T
+        h = 0.5 * (h + h.T)
+        smallest = np.linalg.eigh(h)[0][0]
+        proven = _all_above(h, floor)
+        if proven:
+            assert smallest > floor
+        if smallest > floor + 2e-9 * np.trace(h):  # above the floor by twice its margin
+            assert proven
