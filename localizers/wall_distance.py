@@ -282,14 +282,24 @@ THESIS_WALL_DISTANCE: dict[str, object] = {
 for the thesis's other choice)."""
 
 
+def _direction_variance(wall: Wall, line_sigma: float, rms_floor: float) -> float:
+    """The variance [rad^2] of a wall's direction: ``(2 line_sigma^2 + 12 rms^2 / n) /
+    L^2``, a total least squares line's direction error (``rms`` at least ``rms_floor``)
+    plus the position error no number of points averages away (``line_sigma``), which is
+    independent at the wall's two ends and so turns it by ``sqrt(2) line_sigma / L``."""
+    rms = max(wall.rms, rms_floor)
+    return ((2.0 * line_sigma ** 2 + 12.0 * rms ** 2 / max(wall.n_points, 2))
+            / max(wall.length, 1e-3) ** 2)
+
+
 def _wall_increment(pairs: list[tuple[Wall, Wall]], x_odom: NDArray[np.float64],
                     params: WallDistanceParams
                     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The sensor motion ``(x, y, theta)`` that the (previous, current) walls give,
     linearized at ``x_odom`` (one Gauss-Newton step; the directions no wall fixes keep
     ``x_odom``), and its information matrix: per wall the current wall's middle on the
-    previous wall's line and the change of its direction, with the variances of
-    `localizers.fusion.line_information`."""
+    previous wall's line (the variance of `localizers.fusion.line_information`) and the
+    change of its direction (the sum of the two walls' `_direction_variance`)."""
     c, s = math.cos(x_odom[2]), math.sin(x_odom[2])
     info, grad = np.zeros((3, 3)), np.zeros(3)
     for a, b in pairs:
@@ -305,7 +315,8 @@ def _wall_increment(pairs: list[tuple[Wall, Wall]], x_odom: NDArray[np.float64],
         residual = float(normal @ moved) - rho
         info += weight * np.outer(j, j)
         grad += weight * residual * j
-        weight = 1.0 / (12.0 * (va / max(a.length, 1e-3) ** 2 + vb / max(b.length, 1e-3) ** 2))
+        weight = 1.0 / sum(_direction_variance(w, params.line_sigma, params.range_sigma)
+                           for w in (a, b))
         residual = float(wrap_angle(x_odom[2] - float(_wrap_half(a.angle - b.angle))))
         info[2, 2] += weight
         grad[2] += weight * residual
@@ -562,8 +573,8 @@ class WallDistanceLocalizer(ProfiledLocalizer):
                      ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The measured sensor pose components (x, y, theta; nan where not measured) and
         their variances: a wall's distance is known to ``line_sigma^2 + rms^2 / n``, the
-        heading from the side walls' directions to ``(2 line_sigma^2 + 12 rms^2 / n) /
-        L^2`` per wall (inverse-variance weighted)."""
+        heading from the side walls' directions to `_direction_variance` per wall
+        (inverse-variance weighted)."""
         sigma2 = self.params.line_sigma ** 2
         z = np.full(3, np.nan)
         var = np.full(3, UNSEEN_VARIANCE)
@@ -574,9 +585,9 @@ class WallDistanceLocalizer(ProfiledLocalizer):
                 z[axis] = float(np.mean(measured[axis]))
                 var[axis] = float(np.mean(var_d)) / len(measured[axis])
         sides = [w for c, w in walls.items() if c != "opposite"] or [walls["opposite"]]
-        info = sum(max(w.length, 1e-3) ** 2 / (2.0 * sigma2 + 12.0 * w.rms ** 2
-                                               / max(w.n_points, 2)) for w in sides)
-        z[2], var[2] = theta, 1.0 / info
+        z[2] = theta
+        var[2] = 1.0 / sum(1.0 / _direction_variance(w, self.params.line_sigma, 0.0)
+                           for w in sides)
         return z, var
 
     def _keyframe(self, walls: dict[str, Wall]) -> None:

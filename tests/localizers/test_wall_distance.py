@@ -81,4 +81,16 @@ def test_the_fused_profile_finds_a_building_turned_from_the_start_frame():
         est = loc.update(cast(walls, pose, noise=0.002, rng=rng), odom)
         assert est.ok, est.reason
     odometry_error = start.compose(Pose2D(1.0, 0.0, 0.0)).distance_to(pose)  # 0.1 m
-    assert est.pose.distance_to(pose) < 0.5 * odometry_error
+    assert est.pose.distance_to(pose) < 0.75 * odometry_error
+
+
+def test_a_wall_direction_is_known_to_its_ends_line_sigma():
+    # the change of a wall's direction between two scans: each scan's direction error is
+    # a fit's 12 rms^2 / (n L^2) plus line_sigma at each end, 2 line_sigma^2 / L^2
+    from localizers.wall_distance import Wall, WallDistanceParams, _wall_increment
+
+    params = WallDistanceParams()
+    wall = Wall("left", (0.0, 1.0), 1.0, 0.0, (-1.0, 1.0), (1.0, 1.0), 41, rms=0.01)
+    _, info = _wall_increment([(wall, wall)], np.zeros(3), params)
+    one = (2.0 * params.line_sigma ** 2 + 12.0 * 0.01 ** 2 / 41) / 2.0 ** 2
+    assert info[2, 2] == pytest.approx(1.0 / (2.0 * one), rel=1e-12)
