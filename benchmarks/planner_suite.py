@@ -171,13 +171,16 @@ def planner_task(config: dict[str, Any], root: str) -> dict[str, Any]:
 
 
 def suite_configs(scenario_names: list[str], seeds: int, planner_names: list[str],
-                  localizer: str, use_map: bool, max_steps: int, scanners: int = 2
-                  ) -> list[dict[str, Any]]:
-    """Every (scenario, seed, planner) run, scenario-major."""
+                  localizer: str, use_map: bool, max_steps: int, scanners: int = 2,
+                  first_seed: int = 0) -> list[dict[str, Any]]:
+    """Every (scenario, seed, planner) run, scenario-major; the seeds are
+    ``first_seed, ..., first_seed + seeds - 1``."""
     if scanners not in (1, 2):
         raise ValueError(f"--scanners must be 1 or 2, got {scanners}")
     if seeds < 1:
         raise ValueError(f"--seeds must be >= 1, got {seeds}")
+    if first_seed < 0:
+        raise ValueError(f"--first-seed must be >= 0, got {first_seed}")
     if max_steps < 1:
         raise ValueError(f"--max-steps must be >= 1, got {max_steps}")
     known = planners.available()
@@ -188,7 +191,8 @@ def suite_configs(scenario_names: list[str], seeds: int, planner_names: list[str
         {"scenario": s, "scenario_hash": scenario_hash(s), "seed": seed, "planner": p,
          "localizer": localizer, "use_map": use_map, "max_steps": max_steps,
          "scanners": scanners}
-        for s in scenario_names for seed in range(seeds) for p in planner_names
+        for s in scenario_names for seed in range(first_seed, first_seed + seeds)
+        for p in planner_names
     ]
 
 
@@ -199,6 +203,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              f"--quick: {', '.join(QUICK_SCENARIOS)})")
     parser.add_argument("--seeds", type=int, default=None, metavar="N",
                         help="seeds per scenario (default 10; --quick: 3)")
+    parser.add_argument("--first-seed", type=int, default=0, metavar="K",
+                        help="the first seed: runs seeds K to K + N - 1 (default: %(default)s), "
+                             "to check other draws than the usual ones")
     parser.add_argument("--planners", nargs="+", default=None, metavar="NAME",
                         help="planners to compare (default: every available one)")
     parser.add_argument("--localizer", default=GROUND_TRUTH,
@@ -294,14 +301,15 @@ def _plot(records: list[dict[str, Any]], out: Path, planner_names: list[str]) ->
 
     paths = []
     (out / "plots" / "failures").mkdir(parents=True, exist_ok=True)
+    first = min((r["config"]["seed"] for r in records), default=0)
     for name in dict.fromkeys(r["config"]["scenario"] for r in records):
-        runs = [r for r in records if r["config"]["scenario"] == name and r["config"]["seed"] == 0]
+        runs = [r for r in records if r["config"]["scenario"] == name and r["config"]["seed"] == first]
         if not runs:
             continue
         fig = Figure(figsize=(9, 5), layout="constrained")
         ax = fig.add_subplot()
         _draw_run(ax, name, runs)
-        ax.set_title(f"{Path(name).stem}, seed 0: true paths")
+        ax.set_title(f"{Path(name).stem}, seed {first}: true paths")
         path = out / "plots" / f"paths_{Path(name).stem}.png"
         fig.savefig(path, dpi=110)
         paths.append(path)
@@ -351,7 +359,7 @@ def run(args: argparse.Namespace) -> int:
     seeds = args.seeds if args.seeds is not None else (3 if opts.quick else 10)
     max_steps = args.max_steps if args.max_steps is not None else (600 if opts.quick else 2000)
     configs = suite_configs(scenario_names, seeds, planner_names, args.localizer, args.use_map,
-                            max_steps, args.scanners)
+                            max_steps, args.scanners, args.first_seed)
     with reference_clock() as clock:  # times a reference under the sweep's load
         records = run_sweep(planner_task, configs, opts, desc="planners")
     per_scenario = _rows(records, ["scenario", "planner"])
@@ -363,7 +371,8 @@ def run(args: argparse.Namespace) -> int:
         rows = [r for r in per_scenario if r["scenario"] == name]
         print(format_table(rows, [Column("planner", "planner"), *COLUMNS], title=f"\n{name}"))
     print(format_table(overall, [Column("planner", "planner"), *COLUMNS],
-                       title=f"\nall scenarios (localizer {args.localizer}, {seeds} seeds, "
+                       title=f"\nall scenarios (localizer {args.localizer}, {seeds} seeds from "
+                             f"{args.first_seed}, "
                              f"{args.scanners} scanner(s)); {note}"))
     ratios = ", ".join(f"{r['planner']} {r['plan_median_s'] / clock.wall_s:.3f}"
                        for r in overall if r["plan_median_s"] is not None)
@@ -379,7 +388,8 @@ def run(args: argparse.Namespace) -> int:
     write_json_atomic(opts.out / "summary.json",
                       {"per_scenario": per_scenario, "overall": overall, "failures": failed,
                        "note": note, "localizer": args.localizer, "use_map": args.use_map,
-                       "scanners": args.scanners, "plan_budget_ms": LMS_PERIOD_MS,
+                       "scanners": args.scanners, "first_seed": args.first_seed,
+                       "plan_budget_ms": LMS_PERIOD_MS,
                        "timing_reference": {"wall_s": clock.wall_s, "cpu_s": clock.cpu_s,
                                             "load_average": clock.load, "cpus": clock.cpus}})
     for path in plots:

@@ -14,8 +14,14 @@ Every control step:
    the scans reveal more), and the grid is *sticky*: walls fade under grazing beams
    instead of vanishing, people's cells are freed at once (`planners.occupancy`).
 2. **People.** Returns not on settled cells are clustered and tracked frame to frame
-   (`planners.tracking`); each walking person is predicted at its observed velocity
-   over the horizon, and its returns stay obstacle points where it is now.
+   (`planners.tracking`); a track starts only from returns that *moved in*, where the
+   scans of a few steps before saw through (scan differencing: the face of a wall or
+   box that comes into view as the robot moves slides along like a walker, but stands
+   where the earlier beams ended), and counts as a person only while it keeps moving
+   in. Each walking person is predicted at its observed velocity over the horizon, its
+   returns stay obstacle points where it is now, and they are taken out of the grid
+   (a person in a gap does not close it for the global path, and one walking
+   alongside leaves no wall of its flank's cells).
 3. **Dynamic window.** Wheel-speed pairs (left, right) are sampled, ``samples`` per
    wheel, within what the wheels reach in one control period from the last command
    (``max_wheel_accel * dt`` of the body) and the motor limit, with the forward speed at
@@ -29,15 +35,19 @@ Every control step:
    can still brake to a stop at ``max_wheel_accel`` along its arc without touching an
    obstacle (``safety_margin``) or a predicted person (``people_margin``).
 5. **Score** of an admissible pair, weights ``w_*``: progress (the fall of the
-   cost-to-go along the arc, per metre the arc could run at ``max_speed``), heading
+   cost-to-go along the arc, per metre the arc could run at ``max_speed``, at most 1:
+   in a narrow gap's costly cells the cost-to-go falls faster than the robot moves),
+   heading
    (the end heading against the direction to the path point ``heading_lookahead`` [m]
    ahead), clearance to the obstacle points (capped at ``clearance_cap`` [m]) and to the
    predicted people (``people_cap`` [m]), and speed; an arc that would touch an
    obstacle within the horizon if held scores up to ``collision_penalty`` less, the
    sooner the more, one that meets a predicted person (while moving or standing at its
    end) up to ``people_penalty`` less, falling linearly to 0 for a meeting at
-   ``people_horizon``, and progress counts only up to the contact. The best pair is sent
-   as the command's ``wheels``.
+   ``people_horizon`` (time to step aside later), except where the arc ends in a gap
+   narrower than ``2 * narrow_clearance``: there a meeting costs the full penalty,
+   however late, since neither can step aside. Progress counts only up to the contact.
+   The best pair is sent as the command's ``wheels``.
 
 When no pair is admissible: if some pairs only meet a predicted person, the robot
 *yields* with the one that keeps farthest from the predicted people (and clear of the
@@ -51,6 +61,7 @@ clearance. After ``max_blocked`` such calls in a row, or with no progress over
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -61,7 +72,7 @@ from corridor_env.config import require_non_negative, require_positive, require_
 from corridor_env.geometry import Pose2D, Scan
 from corridor_env.platform import Body
 from planners.base import Command, require_count
-from planners.tracking import PeopleTracker, Track
+from planners.tracking import PeopleTracker, Track, seen_through
 from planners.wavefront import WavefrontParams, WavefrontPlanner
 
 __all__ = ["DwaParams", "DwaPlanner", "rollouts"]
@@ -75,6 +86,12 @@ _NAV_WEIGHT = 1.5  # heuristic weight of the global A* (its path is at most 1.5 
 _SETTLED = 5  # [steps] a cell hit this many steps in a row is a wall, box or someone standing
 _WALL_GAP = 0.2  # [m] a person's returns lie at least this far from every explained return
 _WALKING = 0.45  # [m/s] a slower track is left to the obstacle points
+_STALLED = 0.05  # [m] an arc whose cost-to-go falls less than this gets nowhere
+_TURN_AHEAD = 0.6  # [m] the stretch of path a stalled robot turns toward
+_ALIGNED = 0.35  # [rad] heading this near the path's direction: turning does not help
+_DIFFERENCE = 3  # [steps] returns are compared with the scans this many steps before
+_MOVED = 0.1  # [m] a return this much nearer than the earlier beam's moved in (LMS noise
+# and per-beam offsets stay below; a person at 0.45 m/s or more covers it in 3 steps)
 
 
 def _thin(points: np.ndarray) -> np.ndarray:
@@ -278,6 +295,8 @@ class DwaPlanner(WavefrontPlanner):
         self._wheels = (0.0, 0.0)
         self._blocked = 0
         self._unexplained = np.zeros((0, 2))
+        self._moved_in = np.zeros(0, dtype=bool)  # which of them lie where earlier scans saw through
+        self._earlier: deque = deque(maxlen=_DIFFERENCE)  # the last steps' (sensor, scan) pairs
         self._memory = np.zeros((0, 2))  # settled returns [m], world frame
         # no scanner facing backward: what lies behind is unseen, so no reversing into it
         self._max_reverse = p.max_reverse if any(math.cos(m.theta) < 0.0 for m in p.laser_mounts) \
@@ -286,6 +305,7 @@ class DwaPlanner(WavefrontPlanner):
     def _reset(self) -> None:
         super()._reset()
         self.tracker.reset()
+        self._earlier.clear()
         self._memory = np.zeros((0, 2))
         self._wheels = (0.0, 0.0)
         self._blocked = 0
@@ -336,21 +356,31 @@ class DwaPlanner(WavefrontPlanner):
             keep = v <= v.min() + 1e-9
         return np.ascontiguousarray(left[keep]), np.ascontiguousarray(right[keep])
 
-    def _before_insert(self, pose: Pose2D, points: np.ndarray) -> None:
+    def _before_insert(self, pose: Pose2D, points: np.ndarray, scans: tuple[Scan, ...],
+                       sensors: list[Pose2D]) -> None:
         """Keep the candidates for people: the returns within ``track_range`` that the
         grid does not explain yet (not on a cell hit for ``_SETTLED`` steps in a row,
-        before this scan goes in) and that lie ``_WALL_GAP`` or more from every explained
-        return (a wall's fresh returns, at a grazing angle or just come into view, adjoin
-        its explained ones; a person walks free of the walls)."""
+        before this scan goes in), with, for each, whether it *moved in*: it lies where
+        the scans of ``_DIFFERENCE`` steps ago saw through (`tracking.seen_through`,
+        beyond ``_MOVED`` [m]). A return within ``_WALL_GAP`` of an explained one that
+        did not move in is left out (a wall's fresh returns, at a grazing angle or just
+        come into view, adjoin its explained ones); one that moved in is kept (a person
+        walking past a box)."""
         near = points[np.hypot(points[:, 0] - pose.x, points[:, 1] - pose.y)
                       <= self.params.track_range]
         settled = self.grid.settled_at(near, _SETTLED)
         fresh, known = near[~settled], near[settled]
         self._remember(pose, known)
+        moved = np.zeros(len(fresh), dtype=bool)
+        for sensor, scan in self._earlier[0] if self._earlier else ():
+            moved |= seen_through(fresh, sensor, scan, _MOVED)
+        self._earlier.append(tuple(((s.x, s.y, s.theta), scan)
+                                   for s, scan in zip(sensors, scans, strict=True)))
         if len(fresh) and len(known):
             gap, _ = cKDTree(known).query(fresh, distance_upper_bound=_WALL_GAP)
-            fresh = fresh[~np.isfinite(gap)]
-        self._unexplained = fresh
+            keep = moved | ~np.isfinite(gap)
+            fresh, moved = fresh[keep], moved[keep]
+        self._unexplained, self._moved_in = fresh, moved
 
     def _remember(self, pose: Pose2D, known: np.ndarray) -> None:
         """Fold the settled returns (walls, boxes) into the point memory: one point per
@@ -361,13 +391,33 @@ class DwaPlanner(WavefrontPlanner):
         self._memory = _thin(mem)
 
     def _people(self, scans: tuple[Scan, ...]) -> list[Track]:
-        return self.tracker.update(self._unexplained, scans[0].stamp, self.params.body.dt)
+        return self.tracker.update(self._unexplained, scans[0].stamp, self.params.body.dt,
+                                   self._moved_in)
+
+    def _release(self, tracks: list[Track]) -> None:
+        """Take the walking people's returns (the unexplained ones within a walking
+        track's radius) out of the grid (`OccupancyGrid.release`): the rollouts see them
+        as people and as the scans' points. In the grid a person would close the gap it
+        walks through for the global path, and one walking alongside would leave a wall
+        of its flank's cells, kept where no scanner sees again (beside the robot, between
+        the scanners' fields)."""
+        pts = self._unexplained
+        if not tracks or len(pts) == 0:
+            return
+        centres = np.array([t.position for t in tracks])
+        radii = np.array([t.radius for t in tracks])
+        gap = np.hypot(pts[:, None, 0] - centres[None, :, 0], pts[:, None, 1] - centres[None, :, 1])
+        self.grid.release(pts[(gap <= radii[None, :] + _VOXEL).any(axis=1)])
 
     def _moving_people(self, tracks: list[Track]) -> list[Track]:
-        """The confirmed tracks (seen ``_CONFIRM`` frames) that walk (``_WALKING``), at any
-        pace: someone overtaking the robot at about its own speed comes up alongside.
-        Their returns stay obstacle points too (where the person is now)."""
-        return [t for t in tracks if t.seen >= _CONFIRM and math.hypot(*t.velocity) > _WALKING]
+        """The confirmed tracks that walk (``_WALKING``), at any pace: someone overtaking
+        the robot at about its own speed comes up alongside. Confirmed: the track's
+        returns moved in (`tracking.seen_through`) in ``_CONFIRM`` frames; the part of a
+        wall or box that comes into view as the robot moves slides along like a walker,
+        but stands where the earlier beams ended. Once confirmed, a person stays one
+        while tracked (walking away, its returns lie behind the earlier ones). Their
+        returns stay obstacle points too (where the person is now)."""
+        return [t for t in tracks if t.moved >= _CONFIRM and math.hypot(*t.velocity) > _WALKING]
 
     def _plan(self, pose: Pose2D, scans: tuple[Scan, ...]) -> Command:
         p, b = self.params, self.params.body
@@ -375,6 +425,7 @@ class DwaPlanner(WavefrontPlanner):
         if reason:
             return Command(stuck=True, reason=reason)
         tracks = self._moving_people(self._people(scans))
+        self._release(tracks)
         obstacles = self._obstacles(pose, points, tracks)
         people = np.array([t.position for t in tracks]).reshape(-1, 2)
         pvel = np.array([t.velocity for t in tracks]).reshape(-1, 2)
@@ -430,14 +481,30 @@ class DwaPlanner(WavefrontPlanner):
         pts = pts[np.hypot(pts[:, 0] - pose.x, pts[:, 1] - pose.y) <= reach]
         return np.ascontiguousarray(_thin(pts))
 
-    def _target(self) -> tuple[float, float]:
-        """The global path's point ``heading_lookahead`` [m] along it (or the goal)."""
+    def _target(self, lookahead: float | None = None) -> tuple[float, float]:
+        """The global path's point ``lookahead`` [m] (default ``heading_lookahead``)
+        along it (or the goal)."""
         path = self._path
         if len(path) < 2:
             return float(self._goal[0]), float(self._goal[1])
+        ahead = self.params.heading_lookahead if lookahead is None else lookahead
         run = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
-        k = min(int(np.searchsorted(run, self.params.heading_lookahead)), len(path) - 1)
+        k = min(int(np.searchsorted(run, ahead)), len(path) - 1)
         return float(path[k, 0]), float(path[k, 1])
+
+    def _turn_to_path(self, pose: Pose2D, r: np.ndarray, admissible: np.ndarray) -> int | None:
+        """When no admissible arc gets anywhere along the path, the one that ends
+        heading most nearly along the path's next ``_TURN_AHEAD`` [m] (None if the robot
+        already heads that way within ``_ALIGNED`` [rad]). From a standstill the window's
+        slow arcs reach only a few decimetres; where the path first turns sharply (up a
+        gap beside a box) every such arc runs into costlier cells or stays put, standing
+        still scores best, and the robot would wait there for ever."""
+        tx, ty = self._target(_TURN_AHEAD)
+        direction = math.atan2(ty - pose.y, tx - pose.x)
+        if math.cos(direction - pose.theta) >= math.cos(_ALIGNED):
+            return None
+        key = np.cos(r[:, _END_TH] - direction) + 1e-3 * np.minimum(r[:, _STATIC_MIN], 1.0)
+        return int(np.argmax(np.where(admissible, key, -np.inf)))
 
     def _choose(self, pose: Pose2D, r: np.ndarray, left: np.ndarray, right: np.ndarray,
                 points: np.ndarray) -> tuple[int, str]:
@@ -445,7 +512,12 @@ class DwaPlanner(WavefrontPlanner):
         p, b = self.params, self.params.body
         admissible = (r[:, _BRAKE_STATIC] > 0) & (r[:, _BRAKE_PEOPLE] > 0)
         if admissible.any():
-            return int(np.argmax(np.where(admissible, self._score(pose, r, left, right), -np.inf))), ""
+            score, fall = self._score(pose, r, left, right)
+            if fall[admissible].max() < _STALLED:
+                turn = self._turn_to_path(pose, r, admissible)
+                if turn is not None:
+                    return turn, ""
+            return int(np.argmax(np.where(admissible, score, -np.inf))), ""
         static_ok = r[:, _BRAKE_STATIC] > 0
         if static_ok.any():  # only people in the way: yield, keeping as far from them as it can
             room = np.clip(r[:, _STATIC_MIN] / p.clearance_cap, 0.0, 1.0)
@@ -480,8 +552,9 @@ class DwaPlanner(WavefrontPlanner):
         return 1.0 if ml >= mr else -1.0
 
     def _score(self, pose: Pose2D, r: np.ndarray, left: np.ndarray, right: np.ndarray
-               ) -> np.ndarray:
-        """The weighted score of every pair's rollout (higher is better)."""
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """The weighted score of every pair's rollout (higher is better), and how far
+        [m of cost-to-go] each gets along the path."""
         p = self.params
         here = self._nav_here(pose)
         run = max(p.max_speed * p.horizon, 1e-9)
@@ -490,6 +563,10 @@ class DwaPlanner(WavefrontPlanner):
             here = float(nav[np.isfinite(nav)].max())  # in the impassable band: the worst arc
         with np.errstate(invalid="ignore"):
             progress = np.where(np.isfinite(nav) & math.isfinite(here), (here - nav) / run, 0.0)
+        # at most 1, an arc along the path at full speed: where the cells cost more (a
+        # narrow gap's 20 times), the cost-to-go falls faster than the robot moves, and
+        # the fall into such a gap would outweigh the people in it and the clearance
+        progress = np.minimum(progress, 1.0)
         tx, ty = self._target()
         ex, ey = tx - r[:, _END_X], ty - r[:, _END_Y]
         far = np.hypot(ex, ey) > 0.3
@@ -501,10 +578,22 @@ class DwaPlanner(WavefrontPlanner):
         linger = max(steps, round(p.people_horizon / p.body.dt))
         soon = np.clip((steps + 1 - r[:, _STATIC_HIT]) / steps, 0.0, 1.0)  # 1: at once, 0: never
         meets = r[:, _PEOPLE_HIT] <= linger  # in a person's way: out of it, however late
-        late = np.clip((r[:, _PEOPLE_HIT] - 1) / linger, 0.0, 1.0)
-        return (p.w_progress * progress + p.w_heading * heading + p.w_clearance * clear
-                + p.w_people * people + p.w_speed * speed - p.collision_penalty * soon
-                - p.people_penalty * meets * (1.0 - late))
+        # a late meeting leaves time to step aside, unless the arc ends in a gap too narrow
+        # for that (beside a box, in a door): the person and the robot would face each other
+        late = np.clip((r[:, _PEOPLE_HIT] - 1) / linger, 0.0, 1.0) * (
+            self._room_at(r[:, _END_X], r[:, _END_Y]) >= p.narrow_clearance)
+        score = (p.w_progress * progress + p.w_heading * heading + p.w_clearance * clear
+                 + p.w_people * people + p.w_speed * speed - p.collision_penalty * soon
+                 - p.people_penalty * meets * (1.0 - late))
+        return score, progress * run
+
+    def _room_at(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """The global layer's distance [m] to the nearest obstacle cell at world points
+        (x, y); 0 outside the grid."""
+        inside, rows, cols = self.grid._cells_of(np.column_stack([x, y]))
+        out = np.zeros(inside.size)
+        out[inside] = self._free_distance[rows, cols]
+        return out
 
     def _nav_here(self, pose: Pose2D) -> float:
         """The cost-to-go [m] at the robot's position."""

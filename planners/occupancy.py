@@ -281,6 +281,16 @@ class OccupancyGrid:
         out[inside] = self.static[r, c] | (self.streak[r, c] >= steps)
         return out
 
+    def release(self, points: NDArray[np.float64]) -> None:
+        """Forget the hits on the cells of world points (M, 2) [m] (a walking person's
+        returns, someone else's business than the grid's): the cells are no longer
+        occupied, and their hit counts start again, so they neither become walls nor
+        stay behind where no beam sees them again."""
+        inside, r, c = self._cells_of(points)
+        self.logodds[r, c] = np.minimum(self.logodds[r, c], 0.0)
+        self.streak[r, c] = 0
+        self.hits[r, c] = 0
+
     def occupied_at(self, points: NDArray[np.float64]) -> NDArray[np.bool_]:
         """Whether each world point (M, 2) [m] lies on an occupied cell (`occupied`);
         points outside the grid are not."""

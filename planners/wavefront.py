@@ -396,8 +396,10 @@ class WavefrontPlanner(Planner):
         return Command(velocity=velocity, target=target, path=tuple(path), stuck=bool(reason),
                        reason=reason)
 
-    def _before_insert(self, pose: Pose2D, points: np.ndarray) -> None:
-        """A hook: look at the scans' world points before they enter the grid."""
+    def _before_insert(self, pose: Pose2D, points: np.ndarray, scans: tuple[Scan, ...],
+                       sensors: list[Pose2D]) -> None:
+        """A hook: look at the scans' world points (and the scans, from their scanners'
+        world poses) before they enter the grid."""
 
     def _global_plan(self, pose: Pose2D, scans: tuple[Scan, ...]
                      ) -> tuple[np.ndarray, tuple[int, int], str]:
@@ -411,7 +413,7 @@ class WavefrontPlanner(Planner):
         sensors = [self.sensor_pose(pose, k) for k in range(len(scans))]
         points = [self._projectors[k](s, sensors[k]) for k, s in enumerate(scans)]
         points = points[0] if len(points) == 1 else np.vstack(points)
-        self._before_insert(pose, points)
+        self._before_insert(pose, points, scans, sensors)
         if p.use_scans:
             self._insert(scans, sensors)
         cell, goal_cell = grid.cell(pose.x, pose.y), grid.cell(*self._goal)

@@ -9,11 +9,12 @@ import pytest
 
 import planners
 from corridor_env import scenarios
-from corridor_env.geometry import Pose2D
+from corridor_env.geometry import Pose2D, Scan
 from corridor_env.lms200_model import LMS200Config, SimulatedLMS200
 from corridor_env.loop import run_episode
 from corridor_env.platform import Body
 from planners.dwa import DwaPlanner
+from tests.planners.conftest import cast
 
 FRONT, REAR = (0.25, 0.0, 0.0), (-0.25, 0.0, math.pi)
 
@@ -89,3 +90,52 @@ def test_dwa_uses_every_scanner():
     assert planner.grid.occupied()[planner.grid.cell(-0.9, 0.0)]  # seen only by the rear one
     with pytest.raises(ValueError, match="2 laser mount"):
         planner.plan(Pose2D(), front)
+
+
+def _box(cx, cy, half):
+    c = [(cx - half, cy - half), (cx + half, cy - half), (cx + half, cy + half), (cx - half, cy + half)]
+    return [[c[k], c[(k + 1) % 4]] for k in range(4)]
+
+
+def _walk_past(world, steps, person=None):
+    """Drive a DwaPlanner's pose along y = 0 at 0.6 m/s past ``world`` (segments),
+    with ``person(t)`` (segments) walking in it; the tracks it calls walking people."""
+    planner = DwaPlanner(laser_mounts=(FRONT, REAR))
+    planner.reset((19.0, 0.0))
+    walking = []
+    for k in range(steps):
+        pose = Pose2D(1.0 + 0.06 * k, 0.0, 0.0)
+        segs = world if person is None else np.vstack([world, person(0.1 * k)])
+        scans = tuple(cast(segs, planner.sensor_pose(pose, i)) for i in range(2))
+        planner.plan(pose, tuple(Scan(s.ranges, s.angle_min, s.angle_increment,
+                                      range_max=s.range_max, stamp=0.1 * k) for s in scans))
+        walking.append(planner._moving_people(planner.tracker.tracks))
+    return walking
+
+
+def test_dwa_takes_no_box_coming_into_view_for_a_person():
+    # as the robot drives past boxes and a corridor's walls, the faces coming into view
+    # slide along like walkers; they stand where the earlier beams ended, so no track
+    # of them is a walking person (the returns did not move in)
+    walls = [[[0.0, -1.5], [20.0, -1.5]], [[0.0, 1.5], [20.0, 1.5]]]
+    world = np.array(walls + _box(5.0, 0.8, 0.25) + _box(8.0, -0.7, 0.3) + _box(10.5, 0.6, 0.2),
+                     dtype=float)
+    walking = _walk_past(world, 160)
+    assert not any(walking)
+    # a person walking toward the robot among the boxes is one, from soon after it
+    # comes within track_range (6 m)
+    person = lambda t: np.array(_box(9.0 - 0.8 * t, 0.2, 0.2), dtype=float)  # noqa: E731
+    walking = _walk_past(world, 35, person)
+    assert all(len(w) == 1 and abs(w[0].velocity[0] + 0.8) < 0.2 and abs(w[0].velocity[1]) < 0.2
+               for w in walking[-15:])
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_dwa_threads_the_cluttered_corridor(seed):
+    # seed 3: the old planner took a box face coming into view for a person, yielded
+    # into another box and hit it; seed 0: a person walking past left a wall of its
+    # flank's cells beside the robot, between the scanners' fields, and the way on
+    # turned up a gap no slow arc from a standstill reached: it stood still for good
+    result = run_episode(scenario="cluttered", planner="dwa", localizer="ground_truth", seed=seed,
+                         max_steps=900, env_kwargs=_two_lasers())
+    assert result.success and result.collisions == 0

@@ -122,3 +122,20 @@ def test_a_wall_seen_at_a_grazing_angle_keeps_its_cells(world):
     insert(grid, world, wall, Pose2D())  # the person walked off
     assert not grid.occupied()[grid.cell(2.7, 0.0)]  # freed at once
     assert grid.occupied()[cell]  # the wall stays
+
+
+def test_released_cells_are_no_wall_and_start_counting_again(world):
+    """A person's returns, once the planner knows them as a person's, leave the grid: a
+    cell hit long enough to be settled (a wall to the sticky grid) is free after
+    `release` and must be hit for as long again."""
+    grid = OccupancyGrid((-2.0, -3.0, 14.0, 3.0), 0.2, sticky=True)
+    person = box(3.0, 0.0)
+    for _ in range(6):
+        insert(grid, world, person, Pose2D())
+    face = np.array([[2.8, 0.0]])
+    assert grid.occupied_at(face)[0] and grid.settled_at(face, 5)[0]
+    grid.release(face)
+    assert not grid.occupied_at(face)[0] and not grid.settled_at(face, 1)[0]
+    assert grid.occupied_at(np.array([[2.8, -0.15]]))[0]  # the cells of other returns stay
+    insert(grid, world, person, Pose2D())
+    assert grid.occupied_at(face)[0] and not grid.settled_at(face, 2)[0]

@@ -60,3 +60,9 @@ def test_suite_runs_records_and_summarizes(tmp_path, capsys):
         planner_suite.suite_configs(["straight"], 1, ["astar"], "odometry", False, 10)
     with pytest.raises(ValueError, match="--scanners must be 1 or 2"):
         planner_suite.suite_configs(["straight"], 1, ["dwa"], "odometry", False, 10, scanners=3)
+    other = planner_suite.suite_configs(["straight", "u_trap"], 2, ["dwa"], "odometry", False, 10,
+                                        first_seed=10)
+    assert [(c["scenario"], c["seed"]) for c in other] == [
+        ("straight", 10), ("straight", 11), ("u_trap", 10), ("u_trap", 11)]
+    with pytest.raises(ValueError, match="--first-seed must be >= 0"):
+        planner_suite.suite_configs(["straight"], 1, ["dwa"], "odometry", False, 10, first_seed=-1)
