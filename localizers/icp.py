@@ -207,6 +207,7 @@ class ICPLocalizer(Localizer):
         self._pieces: deque[tuple[np.ndarray, np.ndarray]] | list[tuple[np.ndarray, np.ndarray]]
         self._pieces = deque(maxlen=p.submap_scans) if p.reference == "keyframes" else []
         self._ref = np.zeros((0, 2))
+        self._mount_inverse = p.laser_mount.inverse()
         self._insert(self.scan_points(scan), pose.compose(p.laser_mount))
 
     # -- update -------------------------------------------------------------------------
@@ -242,22 +243,22 @@ class ICPLocalizer(Localizer):
             return self._fail(points, odom, f"the reference has only {self._ref.shape[0]} "
                                             f"usable points")
         robot = self._pose if odom is None else self._pose.compose(odom)
-        predicted = robot.compose(p.laser_mount)  # the sensor's predicted pose
+        guess = robot.compose(p.laser_mount).as_array()  # the sensor's predicted pose
         prior = self._prior(None if odom is None else sensor_motion(odom, p.laser_mount))
         x, _, matched, iterations, residual, values, vectors = icp_solve(
-            points, self._ref, self._nrm, *self._grid, predicted.as_array(),
-            predicted.as_array(), prior, p.gate_start_m, p.gate_end_m, p.gate_decay,
-            p.kernel_m, p.sigma_m, p.max_iterations, p.tol_m, p.tol_rad, p.min_information)
+            points, self._ref, self._nrm, *self._grid, guess, guess, prior, p.gate_start_m,
+            p.gate_end_m, p.gate_decay, p.kernel_m, p.sigma_m, p.max_iterations, p.tol_m,
+            p.tol_rad, p.min_information)
         info = {"matched": int(matched), "points": int(points.shape[0]),
                 "iterations": int(iterations), "mean_residual_m": float(residual)}
-        if not np.all(np.isfinite(x)):
+        if not (math.isfinite(x[0]) and math.isfinite(x[1]) and math.isfinite(x[2])):
             return self._fail(points, odom, "ICP diverged (non-finite pose)", info=info)
         share = matched / points.shape[0]
         if share < p.min_matched_fraction:
             return self._fail(points, odom, f"ICP matched only {share:.0%} of the points "
                                             f"(need {p.min_matched_fraction:.0%})", info=info)
-        sensor = Pose2D.from_array(x)
-        pose = sensor.compose(p.laser_mount.inverse())
+        sensor = Pose2D(x[0], x[1], x[2])
+        pose = sensor.compose(self._mount_inverse)
         unobservable = self._unobservable(values, vectors, pose.theta)
         self._failures = 0
         moved = sensor.relative_to(self._keyframe_pose)
@@ -272,6 +273,8 @@ class ICPLocalizer(Localizer):
         ``vectors`` (columns, world frame) of the scan information whose eigenvalues
         ``values`` are below ``min_information``: the directions `icp_solve` took from the
         odometry prediction."""
+        if values[0] >= self.params.min_information:  # ascending: none is weak
+            return ()
         weak = vectors[:, values < self.params.min_information]
         c, s = math.cos(theta), math.sin(theta)
         robot = np.vstack([c * weak[0] + s * weak[1], -s * weak[0] + c * weak[1], weak[2]])

@@ -235,7 +235,8 @@ class ICPGraphLocalizer(Localizer):
     def _update(self, scan: Scan, odom: Pose2D | None) -> Estimate:
         est = self._tracker.update(scan, odom)
         self._step_updates += 1
-        self._unobservable += [axis in est.unobservable for axis in ("x", "y", "theta")]
+        if est.unobservable:
+            self._unobservable += [axis in est.unobservable for axis in ("x", "y", "theta")]
         pose = est.pose
         last = Pose2D.from_array(self._nodes[-1])
         moved = pose.relative_to(last)
