@@ -17,6 +17,7 @@ name or a path.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import tomllib
 from collections.abc import Mapping, Sequence
@@ -195,9 +196,14 @@ class Scenario:
         nothing is drawn) a ``ValueError`` names the scenario file and the reason.
         """
         region, corridor = self._static(turning_radius, half_width) if check else (None, None)
+        # every drawn start and goal of the nominal map lies in one piece of the eroded
+        # space: with no people such a draw is solvable, as `certify.certify` would find
+        # (profiled: the certification was a fifth of a reset on the straight corridor)
+        connected = (check and start is None and goal is None and not self.movers
+                     and self._ends_connected(turning_radius, half_width))
         for redraws in range(certify.MAX_REDRAWS + 1):
             layout = self._draw(rng, start, goal, check, redraws)
-            if not check:
+            if not check or (connected and not layout.obstacles):
                 return layout
             free = layout.free_space
             if layout.obstacles:
@@ -229,12 +235,45 @@ class Scenario:
             cache[(radius, half_width)] = spaces
         return cache[(radius, half_width)]
 
+    @functools.cached_property
+    def _jitter_boxes(self) -> tuple[BaseGeometry, BaseGeometry]:
+        """The rectangles every start and goal draw lands in (`draw_start`, `draw_goal`:
+        the nominal point plus a product of a uniform in [-1, 1) and the half-width, so
+        never past the corner sums), grown by 1e-6 m against shapely's rounding."""
+        (x, y), (jx, jy) = (self.start.x, self.start.y), self.start_jitter[:2]
+        (gx, gy), (kx, ky) = self.goal, self.goal_jitter
+        return (box(x - jx, y - jy, x + jx, y + jy).buffer(1e-6),
+                box(gx - kx, gy - ky, gx + kx, gy + ky).buffer(1e-6))
+
+    @functools.cached_property
+    def _draws_free(self) -> bool:
+        """Whether every drawn start and goal lies in free space (both `_jitter_boxes` in
+        it), so that a draw needs no check of its own. Prepares the free space for the
+        checks that remain (given ends, random boxes)."""
+        shapely.prepare(self.free_space)
+        return all(self.free_space.contains(b) for b in self._jitter_boxes)
+
+    def _ends_connected(self, radius: float, half_width: float) -> bool:
+        """Whether both `_jitter_boxes` lie in one piece of the nominal free space eroded
+        by ``radius`` [m] (`_static`), so that `certify.certify` finds every drawn start
+        and goal of the nominal map connected (each stands inside that piece, and only in
+        it). False for radii `certify.certify` rejects (it names them)."""
+        if not (radius > 0 and half_width > 0 and self._draws_free):
+            return False
+        cache = self.__dict__.setdefault("_connected_cache", {})
+        if (radius, half_width) not in cache:
+            region = self._static(radius, half_width)[0]
+            cache[(radius, half_width)] = any(
+                all(piece.contains(b) for b in self._jitter_boxes)
+                for piece in getattr(region, "geoms", [region]))
+        return cache[(radius, half_width)]
+
     def _draw(self, rng: np.random.Generator | None, start: Pose2D | None,
               goal: Sequence[float] | None, certified: bool = False, redraws: int = 0) -> Layout:
         """One draw of start, goal, random boxes and movers' phases (labelled
         ``certified`` after ``redraws``: `sample` keeps it only once it is certified)."""
-        if (start is None and goal is None and rng is not None and any(self.start_jitter)
-                and any(self.goal_jitter)):
+        drawn = start is None and goal is None
+        if drawn and rng is not None and any(self.start_jitter) and any(self.goal_jitter):
             # the five uniforms draw_start and draw_goal take in turn, in one call (the
             # same numbers: the generator's doubles in order; measured: 1.2 us a reset less)
             u = rng.uniform(-1.0, 1.0, 5).tolist()
@@ -243,11 +282,12 @@ class Scenario:
             start = self.draw_start(rng) if start is None else start
             goal = self.draw_goal(rng) if goal is None else _point(goal, "goal")
         free = self.free_space
-        inside = shapely.contains_xy(free, (start.x, goal[0]), (start.y, goal[1]))  # no Points
-        for what, (x, y), ok in (("start", (start.x, start.y), inside[0]),
-                                 ("goal", goal, inside[1])):
-            if not ok:
-                raise ValueError(f"scenario {self.name!r}: {what} ({x:.3f}, {y:.3f}) is not in free space")
+        if not (self._draws_free and drawn):  # a drawn start and goal are in free space
+            inside = shapely.contains_xy(free, (start.x, goal[0]), (start.y, goal[1]))  # no Points
+            for what, (x, y), ok in (("start", (start.x, start.y), inside[0]),
+                                     ("goal", goal, inside[1])):
+                if not ok:
+                    raise ValueError(f"scenario {self.name!r}: {what} ({x:.3f}, {y:.3f}) is not in free space")
         obstacles: list[Polygon] = []
         if rng is not None and self.random_obstacles is not None:
             obstacles = _place_boxes(self.random_obstacles, free, start, goal, rng)

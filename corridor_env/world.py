@@ -19,7 +19,6 @@ import math
 from typing import Any
 
 import numpy as np
-import shapely
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
@@ -133,7 +132,6 @@ class World:
         if isinstance(layout, Scenario):
             layout = layout.sample(None)
         self.layout = layout
-        shapely.prepare(layout.free_space)  # fast repeated contains() for start draws
         self.grid = grid if grid is not None else SegmentGrid(layout.segments(), cell=grid_cell)
         self.segments = self.grid.segments
         movers = layout.movers

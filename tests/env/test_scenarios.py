@@ -1,5 +1,6 @@
 """The scenario library: every built-in loads, validation names file and field, sampling."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -175,6 +176,49 @@ def test_every_drawn_layout_is_certified_solvable(name):
         layout = s.sample(np.random.default_rng(seed))
         assert layout.certified and layout.redraws >= 0
         assert _raster_connected(layout, certify.DEFAULT_TURNING_RADIUS - 0.1)
+
+
+@pytest.mark.parametrize("name", scenarios.available())
+def test_drawn_ends_lie_in_free_space_and_certify_agrees_with_every_kept_draw(name):
+    # `sample` skips the checks that its jitter boxes settle once per scenario; the full
+    # checks must agree with every draw it keeps
+    s = scenarios.load(name)
+    radius, half_width = certify.DEFAULT_TURNING_RADIUS, certify.DEFAULT_HALF_WIDTH
+    for seed in range(20):
+        layout = s.sample(np.random.default_rng(seed))
+        ends = (layout.start.x, layout.start.y), layout.goal
+        assert shapely.contains_xy(s.free_space, *np.transpose(ends)).all()
+        assert certify.certify(layout.free_space, *ends, layout.movers, radius,
+                               half_width).solvable
+
+
+def test_a_jitter_box_leaving_free_space_keeps_the_per_draw_check():
+    s = scenarios.load("straight")  # 2 m wide: a start drawn 3 m off the axis is in a wall
+    wide = dataclasses.replace(s, start_jitter=(0.5, 3.0, 0.2))
+    assert s._draws_free and not wide._draws_free
+    outcomes = set()
+    for seed in range(20):
+        try:
+            wide.sample(np.random.default_rng(seed))
+            outcomes.add("kept")
+        except ValueError as exc:
+            assert "is not in free space" in str(exc)
+            outcomes.add("rejected")
+    assert outcomes == {"kept", "rejected"}
+
+
+def test_ends_in_separate_pieces_of_the_eroded_space_are_certified_per_draw():
+    # two rooms joined by a door too narrow for the turning disc: each jitter box lies
+    # in one piece of the eroded space, but not in the same one
+    rooms = {"room": [{"min": [0, -2], "max": [4, 2]}, {"min": [4.6, -2], "max": [8.6, 2]}],
+             "door": [{"min": [3.9, -0.3], "max": [4.7, 0.3]}],
+             "start": {"pose": [1, 0, 0], "jitter": [0.3, 0.3, 0.1]},
+             "goal": {"position": [7.6, 0], "jitter": [0.3, 0.3]}}
+    s = scenarios.from_mapping(rooms, "rooms.toml")
+    assert s._draws_free
+    assert not s._ends_connected(certify.DEFAULT_TURNING_RADIUS, certify.DEFAULT_HALF_WIDTH)
+    with pytest.raises(ValueError, match=r"rooms\.toml: no solvable episode"):
+        s.sample(np.random.default_rng(0))
 
 
 def test_unsolvable_clutter_is_redrawn_and_counted():
