@@ -38,6 +38,15 @@ W_WALKED, W_SPEED, W_LENGTH, W_SIZE, W_FIRST, W_END = range(6)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def square_edge(x, y, h, k):
+    """Edge ``k`` (0-3, counter-clockwise from the corner (x - h, y - h)) of the square of
+    half side ``h`` [m] centred at (x, y): its start and end corners (ax, ay, bx, by) [m]."""
+    cx = (x - h, x + h, x + h, x - h)
+    cy = (y - h, y - h, y + h, y + h)
+    return cx[k], cy[k], cx[(k + 1) % 4], cy[(k + 1) % 4]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def walk(route, at, walkers, dt, people, pd):
     """Every mover m (row of ``walkers``) walks on by its speed * dt along its route (rows
     ``at + walkers[m, W_FIRST]:at + walkers[m, W_END]`` of ``route``; it turns around at
@@ -67,14 +76,13 @@ def walk(route, at, walkers, dt, people, pd):
         people[m, 3] = y
         h = 0.5 * walkers[m, W_SIZE]
         people[m, 4] = h
-        cx = (x - h, x + h, x + h, x - h)
-        cy = (y - h, y - h, y + h, y + h)
         for k in range(4):
             r = 4 * m + k
-            pd[r, 0] = cx[k]
-            pd[r, 1] = cy[k]
-            pd[r, 2] = cx[(k + 1) % 4] - cx[k]
-            pd[r, 3] = cy[(k + 1) % 4] - cy[k]
+            ax, ay, bx, by = square_edge(x, y, h, k)
+            pd[r, 0] = ax
+            pd[r, 1] = ay
+            pd[r, 2] = bx - ax
+            pd[r, 3] = by - ay
 
 
 @njit(cache=True, error_model="numpy")
@@ -88,14 +96,10 @@ def edges(people, segments):
     corners as `walk` makes them (the same numbers)."""
     for m in range(people.shape[0]):
         x, y, h = people[m, 2], people[m, 3], people[m, 4]
-        cx = (x - h, x + h, x + h, x - h)
-        cy = (y - h, y - h, y + h, y + h)
         for k in range(4):
             r = 4 * m + k
-            segments[r, 0] = cx[k]
-            segments[r, 1] = cy[k]
-            segments[r, 2] = cx[(k + 1) % 4]
-            segments[r, 3] = cy[(k + 1) % 4]
+            segments[r, 0], segments[r, 1], segments[r, 2], segments[r, 3] = square_edge(
+                x, y, h, k)
 
 
 @functools.lru_cache(maxsize=64)
