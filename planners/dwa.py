@@ -590,7 +590,7 @@ class DwaPlanner(WavefrontPlanner):
     def _room_at(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """The global layer's distance [m] to the nearest obstacle cell at world points
         (x, y); 0 outside the grid."""
-        inside, rows, cols = self.grid._cells_of(np.column_stack([x, y]))
+        inside, rows, cols = self.grid.cells_of(np.column_stack([x, y]))
         out = np.zeros(inside.size)
         out[inside] = self._free_distance[rows, cols]
         return out

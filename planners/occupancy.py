@@ -261,8 +261,8 @@ class OccupancyGrid:
         recent = self.flagged_at[window] > self.scans - self.moving_memory
         return (self.logodds[window] > 0.0) & recent
 
-    def _cells_of(self, points: NDArray[np.float64]
-                  ) -> tuple[NDArray[np.bool_], NDArray[np.int64], NDArray[np.int64]]:
+    def cells_of(self, points: NDArray[np.float64]
+                 ) -> tuple[NDArray[np.bool_], NDArray[np.int64], NDArray[np.int64]]:
         """For world points (M, 2) [m]: whether each lies in the grid, and the rows and
         columns of those that do."""
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
@@ -276,7 +276,7 @@ class OccupancyGrid:
         at least ``steps`` steps since a beam last saw through it: something that has
         stood there a while (a walking person's cells are hit a step or two, then seen
         through or left behind). Points outside the grid are not settled."""
-        inside, r, c = self._cells_of(points)
+        inside, r, c = self.cells_of(points)
         out = np.zeros(inside.size, dtype=bool)
         out[inside] = self.static[r, c] | (self.streak[r, c] >= steps)
         return out
@@ -286,7 +286,7 @@ class OccupancyGrid:
         returns, someone else's business than the grid's): the cells are no longer
         occupied, and their hit counts start again, so they neither become walls nor
         stay behind where no beam sees them again."""
-        inside, r, c = self._cells_of(points)
+        inside, r, c = self.cells_of(points)
         self.logodds[r, c] = np.minimum(self.logodds[r, c], 0.0)
         self.streak[r, c] = 0
         self.hits[r, c] = 0
@@ -294,7 +294,7 @@ class OccupancyGrid:
     def occupied_at(self, points: NDArray[np.float64]) -> NDArray[np.bool_]:
         """Whether each world point (M, 2) [m] lies on an occupied cell (`occupied`);
         points outside the grid are not."""
-        inside, r, c = self._cells_of(points)
+        inside, r, c = self.cells_of(points)
         out = np.zeros(inside.size, dtype=bool)
         out[inside] = self.static[r, c] | (self.logodds[r, c] > 0.0)
         return out

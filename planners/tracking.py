@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -30,6 +29,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from corridor_env.config import build, require_positive, require_range
+from corridor_env.geometry import Scan
 from planners.base import require_count
 
 __all__ = ["Track", "PeopleTracker", "TrackerParams", "clusters", "compact", "seen_through"]
@@ -97,7 +97,7 @@ def clusters(points: NDArray[np.float64], gap: float, *labels_of: NDArray
     return tuple(np.split(np.asarray(a)[order], cuts) for a in (points, *labels_of))
 
 
-def seen_through(points: NDArray[np.float64], sensor: tuple[float, float, float], scan: Any,
+def seen_through(points: NDArray[np.float64], sensor: tuple[float, float, float], scan: Scan,
                  margin: float) -> NDArray[np.bool_]:
     """Whether each world point (M, 2) [m] lies where ``scan``, taken from world pose
     ``sensor`` (x, y, theta), saw through: its beam toward the point read more than
